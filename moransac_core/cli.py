@@ -1,0 +1,109 @@
+"""
+The ``moransac`` command: synthetic data, segmentation, evaluation and the demo.
+
+Every expected failure is one line on stderr naming the input and the problem; a bad frame in a
+batch is reported and skipped, and the exit status is 1 at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from moransac_core.errors import MoransacError
+
+
+def _split_list(text: str) -> list[str]:
+    return [item.strip() for item in text.split(',') if item.strip()]
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(item) for item in _split_list(text)]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f'expected comma-separated numbers, got {text!r}') from exc
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text}')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of every sub-command."""
+    from moransac_core.methods import METHODS
+
+    parser = argparse.ArgumentParser(
+        prog='moransac', description='Multi-Object RANSAC plane clustering for cluttered scenes.')
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    synth = sub.add_parser('synth', help='write synthetic tabletop frames with ground truth')
+    synth.add_argument('--n', type=_positive_int, required=True, help='number of frames')
+    synth.add_argument('--seed', type=int, default=0, help='series seed')
+    synth.add_argument('--out', type=Path, required=True, help='output folder')
+
+    segment = sub.add_parser('segment', help='segment frame files into plane instances')
+    segment.add_argument('frames', nargs='+', type=Path, help='frame .npz files')
+    segment.add_argument('--method', choices=METHODS, default='mo-ransac')
+    segment.add_argument('--out', type=Path, required=True, help='output folder')
+    segment.add_argument('--overlay', action='store_true', help='also write an overlay PNG')
+    _add_pipeline_options(segment)
+
+    evaluate = sub.add_parser('eval', help='score methods against ground-truth plane labels')
+    source = evaluate.add_mutually_exclusive_group(required=True)
+    source.add_argument('--frames', type=Path, help='folder (or file) of labelled frames')
+    source.add_argument('--synthetic', type=_positive_int, metavar='N',
+                        help='generate N synthetic frames in memory')
+    evaluate.add_argument('--seed', type=int, default=1, help='synthetic series seed')
+    evaluate.add_argument('--methods', type=_split_list, default=None,
+                          help=f'comma-separated, from {",".join(METHODS)} (default: all usable)')
+    evaluate.add_argument('--voxel', type=_floats, default=[0.005],
+                          help='voxel size(s) in metres, comma-separated for a sweep')
+    evaluate.add_argument('--json', type=Path, default=None, help='write all results as JSON')
+    _add_pipeline_options(evaluate)
+
+    demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')
+    demo.add_argument('--frames', type=Path, default=None, help='frame folder (default: lab)')
+    demo.add_argument('--method', choices=METHODS, default=None,
+                      help='default: the best method available')
+    demo.add_argument('--out', type=Path, default=Path('out/demo'))
+    _add_pipeline_options(demo)
+    return parser
+
+
+def _add_pipeline_options(parser: argparse.ArgumentParser) -> None:
+    from moransac_core.pipeline import PipelineConfig
+
+    defaults = PipelineConfig()
+    parser.add_argument('--num-points', type=_positive_int, default=defaults.num_points,
+                        help='points sampled per frame')
+    parser.add_argument('--sample-seed', type=int, default=defaults.seed,
+                        help='seed of the point sampling')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``moransac`` command line; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    from moransac_core import commands
+
+    handler = {
+        'synth': commands.synth, 'segment': commands.segment,
+        'eval': commands.evaluate, 'demo': commands.demo,
+    }[args.command]
+    try:
+        return handler(args)
+    except MoransacError as exc:
+        print(f'moransac {args.command}: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'moransac {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""The work behind each ``moransac`` sub-command (argument parsing lives in cli.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from moransac_core.errors import FrameError
+from moransac_core.pipeline import FrameResult, PipelineConfig, segment_frame
+
+# The method `make demo` uses when none is named: the best one this build can run, by the
+# synthetic benchmark in docs/BENCHMARKS.md.
+DEMO_METHOD_PREFERENCE = ('mo-ransac', 'ops', 'ransac')
+DEMO_FRAMES = Path('data/lab_tabletop')
+
+
+def _pipeline(args: argparse.Namespace) -> PipelineConfig:
+    return PipelineConfig(num_points=args.num_points, seed=args.sample_seed)
+
+
+def synth(args: argparse.Namespace) -> int:
+    """``moransac synth``: write synthetic frames with exact ground truth."""
+    from moransac_core.synthetic import write_synthetic
+
+    paths = write_synthetic(args.n, args.seed, args.out, progress=True)
+    print(f'wrote {len(paths)} frames to {args.out}')
+    return 0
+
+
+def save_result(path: Path, result: FrameResult) -> None:
+    """Write a segmentation as ``.npz`` with ``labels``, ``planes`` and ``seconds``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, labels=result.labels.astype(np.int32),
+                        planes=result.planes.astype(np.float64), seconds=np.float64(result.seconds))
+
+
+def segment(args: argparse.Namespace) -> int:
+    """``moransac segment``: one output ``.npz`` per input frame, bad frames reported."""
+    from moransac_core.io.frames import load_frame
+    from moransac_core.methods import make_segmenter
+    from moransac_core.visualize import overlay, save_png
+
+    segmenter = make_segmenter(args.method, seed=args.sample_seed)
+    config = _pipeline(args)
+    failures = 0
+    for path in args.frames:
+        try:
+            frame = load_frame(path)
+        except FrameError as exc:
+            print(exc, file=sys.stderr)
+            failures += 1
+            continue
+        result = segment_frame(frame, segmenter, config)
+        out = args.out / path.name
+        save_result(out, result)
+        if args.overlay:
+            save_png(out.with_suffix('.png'), overlay(frame.rgb, result.labels))
+        if not args.quiet:
+            print(f'{path}: {result.planes.shape[0]} planes in {result.seconds * 1e3:.0f} ms '
+                  f'-> {out}')
+    return 1 if failures else 0
+
+
+def _frame_source(args: argparse.Namespace):
+    if args.synthetic is not None:
+        from moransac_core.synthetic import generate_frame
+
+        def synthetic():
+            for index in range(args.synthetic):
+                yield f'synthetic seed {args.seed} #{index}', generate_frame(args.seed, index)
+
+        return synthetic(), args.synthetic
+    from moransac_core.io.datasets import iter_frames
+
+    items = list(iter_frames(args.frames))
+    return iter(items), len(items)
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    """``moransac eval``: markdown table per voxel size, JSON with per-frame numbers."""
+    from moransac_core.errors import MethodUnavailableError
+    from moransac_core.evaluation import evaluate_methods, markdown_table
+    from moransac_core.methods import METHODS, make_segmenter
+
+    names = args.methods or list(METHODS)
+    segmenters = {}
+    for name in names:
+        try:
+            segmenters[name] = make_segmenter(name, seed=args.sample_seed)
+        except MethodUnavailableError as exc:
+            if args.methods:
+                raise
+            print(f'skipping {exc}', file=sys.stderr)
+    frames, total = _frame_source(args)
+    report = evaluate_methods(frames, segmenters, args.voxel, _pipeline(args), total,
+                              progress=not args.quiet)
+    if not report.frames:
+        print('moransac eval: no frame could be scored', file=sys.stderr)
+        return 1
+    print('\n\n'.join(markdown_table(report, voxel) for voxel in args.voxel))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report.to_json(), indent=1))
+    return 1 if report.errors else 0
+
+
+def _default_demo_frames() -> Path:
+    """The lab frames beside the working directory, else beside the source tree."""
+    if DEMO_FRAMES.is_dir():
+        return DEMO_FRAMES
+    return Path(__file__).resolve().parents[1] / DEMO_FRAMES
+
+
+def _first_available(preference: tuple[str, ...], seed: int):
+    from moransac_core.errors import MethodUnavailableError
+    from moransac_core.methods import make_segmenter
+
+    for name in preference:
+        try:
+            return name, make_segmenter(name, seed=seed)
+        except MethodUnavailableError:
+            continue
+    raise MethodUnavailableError(f'none of {", ".join(preference)} is available')
+
+
+def demo(args: argparse.Namespace) -> int:
+    """``moransac demo``: segment the real lab frames, write overlays and a summary."""
+    from moransac_core.io.datasets import iter_frames
+    from moransac_core.methods import make_segmenter
+    from moransac_core.quality import cluster_quality
+    from moransac_core.visualize import overlay, save_png, side_by_side
+
+    frames_dir = args.frames or _default_demo_frames()
+    if args.method:
+        method, segmenter = args.method, make_segmenter(args.method, seed=args.sample_seed)
+    else:
+        method, segmenter = _first_available(DEMO_METHOD_PREFERENCE, args.sample_seed)
+    config = _pipeline(args)
+    rows, failures = [], 0
+    for name, frame in iter_frames(frames_dir):
+        if isinstance(frame, FrameError):
+            print(frame, file=sys.stderr)
+            failures += 1
+            continue
+        result = segment_frame(frame, segmenter, config)
+        stem = Path(name).name.split('.')[0]
+        picture = save_png(args.out / f'{stem}.png',
+                           side_by_side([frame.rgb, overlay(frame.rgb, result.labels)]))
+        quality = cluster_quality(frame, result)
+        rows.append({'frame': stem, 'planes': int(result.planes.shape[0]),
+                     'ms': round(result.seconds * 1e3, 1), **quality, 'overlay': picture.name})
+        if not args.quiet:
+            print(f'{stem}: {rows[-1]["planes"]} planes, {rows[-1]["ms"]:.0f} ms, '
+                  f'coverage {quality["coverage"]:.2f} -> {picture}')
+    if not rows:
+        print(f'moransac demo: no frame could be read from {frames_dir}', file=sys.stderr)
+        return 1
+    write_demo_summary(args.out, method, frames_dir, rows)
+    print(f'demo: {len(rows)} frames segmented with {method}; see {args.out / "summary.md"}')
+    return 1 if failures else 0
+
+
+def write_demo_summary(out: Path, method: str, frames_dir: Path, rows: list[dict]) -> None:
+    """Write ``summary.json`` and a ``summary.md`` table of the demo frames."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'summary.json').write_text(json.dumps(
+        {'method': method, 'frames_dir': str(frames_dir), 'frames': rows}, indent=1))
+    lines = [f'# moransac demo: {method} on {frames_dir}', '',
+             '| frame | planes | ms | coverage | median plane RMS (mm) | overlay |',
+             '|---|---:|---:|---:|---:|---|']
+    for row in rows:
+        lines.append(f'| {row["frame"]} | {row["planes"]} | {row["ms"]:.0f} | '
+                     f'{row["coverage"]:.2f} | {row["median_rms_mm"]:.1f} | '
+                     f'![{row["frame"]}]({row["overlay"]}) |')
+    (out / 'summary.md').write_text('\n'.join(lines) + '\n')

@@ -1,0 +1,128 @@
+"""
+Scoring segmenters against ground-truth plane labels over a series of frames.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from moransac_core.errors import FrameError
+from moransac_core.io.frames import Frame
+from moransac_core.metrics import evaluate_labels
+from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.segmentation import PlaneSegmenter
+
+METRICS = ('voi', 'ri', 'sc')
+
+
+@dataclass
+class EvalReport:
+    """
+    Per-frame scores of every method.
+
+    ``scores[method][voxel]`` is a list of ``{'voi', 'ri', 'sc'}`` per frame and
+    ``seconds[method]`` the segmentation wall time per frame.
+    """
+
+    methods: list[str]
+    voxels_m: list[float]
+    frames: list[str] = field(default_factory=list)
+    scores: dict[str, dict[float, list[dict[str, float]]]] = field(default_factory=dict)
+    seconds: dict[str, list[float]] = field(default_factory=dict)
+    errors: list[str] = field(default_factory=list)
+
+    def summary(self, method: str, voxel_m: float) -> dict[str, float]:
+        """Mean VOI, RI, SC and median ms/frame of ``method`` at ``voxel_m``."""
+        rows = self.scores[method][voxel_m]
+        out = {key: float(np.mean([row[key] for row in rows])) if rows else float('nan')
+               for key in METRICS}
+        times = self.seconds[method]
+        out['ms_per_frame'] = float(np.median(times) * 1e3) if times else float('nan')
+        return out
+
+    def to_json(self) -> dict:
+        """A JSON-serialisable view: summaries per voxel and all per-frame numbers."""
+        return {
+            'frames': self.frames,
+            'errors': self.errors,
+            'voxels_m': self.voxels_m,
+            'summary': {str(v): {m: self.summary(m, v) for m in self.methods}
+                        for v in self.voxels_m},
+            'per_frame': {m: {'seconds': self.seconds[m],
+                              **{str(v): self.scores[m][v] for v in self.voxels_m}}
+                          for m in self.methods},
+        }
+
+
+def evaluate_methods(
+    frames: Iterable[tuple[str, Frame | FrameError]],
+    segmenters: dict[str, PlaneSegmenter],
+    voxels_m: list[float],
+    pipeline: PipelineConfig = PipelineConfig(),
+    total: int | None = None,
+    progress: bool = True,
+) -> EvalReport:
+    """
+    Run every segmenter on every frame and score it at every voxel size.
+
+    A frame that failed to load or has no ``labels`` is recorded in ``errors``, reported on
+    stderr, and skipped.
+    """
+    from tqdm import tqdm
+
+    report = EvalReport(list(segmenters), list(voxels_m))
+    for name in segmenters:
+        report.scores[name] = {v: [] for v in voxels_m}
+        report.seconds[name] = []
+    bar = tqdm(total=None if total is None else total * len(segmenters), disable=not progress,
+               unit='run', desc='eval', file=sys.stderr)
+    for frame_name, frame in frames:
+        if isinstance(frame, FrameError):
+            _report_error(report, str(frame))
+            bar.update(len(segmenters))
+            continue
+        if frame.labels is None:
+            _report_error(report, f'{frame_name}: no ground-truth labels, skipped')
+            bar.update(len(segmenters))
+            continue
+        report.frames.append(frame_name)
+        for name, segmenter in segmenters.items():
+            bar.set_postfix_str(name)
+            result = segment_frame(frame, segmenter, pipeline)
+            report.seconds[name].append(result.seconds)
+            for voxel in voxels_m:
+                report.scores[name][voxel].append(
+                    evaluate_labels(result.labels, frame.labels, frame.depth_m, frame.K, voxel))
+            bar.update(1)
+    bar.close()
+    return report
+
+
+def _report_error(report: EvalReport, message: str) -> None:
+    report.errors.append(message)
+    print(message, file=sys.stderr)
+
+
+def markdown_table(report: EvalReport, voxel_m: float) -> str:
+    """Return the summary at ``voxel_m`` as a markdown table (best VOI/RI/SC in bold)."""
+    summaries = {m: report.summary(m, voxel_m) for m in report.methods}
+    best = {
+        'voi': min(s['voi'] for s in summaries.values()),
+        'ri': max(s['ri'] for s in summaries.values()),
+        'sc': max(s['sc'] for s in summaries.values()),
+    }
+    lines = [
+        f'Voxel {voxel_m * 1000:g} mm, {len(report.frames)} frames',
+        '',
+        '| method | VOI ↓ | RI ↑ | SC ↑ | ms/frame |',
+        '|---|---:|---:|---:|---:|',
+    ]
+    for method, s in summaries.items():
+        cells = [f'**{s[k]:.3f}**' if np.isclose(s[k], best[k]) else f'{s[k]:.3f}'
+                 for k in METRICS]
+        lines.append(f'| {method} | ' + ' | '.join(cells) + f' | {s["ms_per_frame"]:.0f} |')
+    return '\n'.join(lines)

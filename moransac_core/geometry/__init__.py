@@ -1,0 +1,20 @@
+"""Clouds from RGB-D images, normals, sampling, planes and label back-projection."""
+
+from moransac_core.geometry.cloud import (
+    Cloud,
+    estimate_normals,
+    labels_to_image,
+    rgbd_to_cloud,
+    sample_cloud,
+)
+from moransac_core.geometry.planes import fit_plane_svd, point_plane_distance
+
+__all__ = [
+    'Cloud',
+    'estimate_normals',
+    'fit_plane_svd',
+    'labels_to_image',
+    'point_plane_distance',
+    'rgbd_to_cloud',
+    'sample_cloud',
+]

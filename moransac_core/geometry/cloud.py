@@ -1,0 +1,148 @@
+"""
+RGB-D back-projection to point clouds with colour, normals and pixel indices.
+
+Frames: every cloud is in the camera optical frame (x right, y down, z forward), metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """
+    A point cloud that remembers the image pixel of every point.
+
+    Attributes
+    ----------
+    xyz : (N, 3) float32, camera optical frame, metres.
+    rgb : (N, 3) float32 in [0, 1].
+    normals : (N, 3) float32 unit vectors facing the camera (``n . xyz <= 0``).
+    pixel_index : (N,) int64 flat index ``v * W + u`` into the source image.
+    image_shape : (H, W) of the source image.
+
+    """
+
+    xyz: np.ndarray
+    rgb: np.ndarray
+    normals: np.ndarray
+    pixel_index: np.ndarray
+    image_shape: tuple[int, int]
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+    def subset(self, index: np.ndarray) -> Cloud:
+        """Return the points at ``index`` (int array or boolean mask) as a new cloud."""
+        return Cloud(
+            self.xyz[index], self.rgb[index], self.normals[index],
+            self.pixel_index[index], self.image_shape,
+        )
+
+    def features(self, use_rgb: bool = True) -> np.ndarray:
+        """Return (N, 9) ``[xyz, rgb, normals]`` or (N, 6) ``[xyz, normals]`` float32."""
+        parts = [self.xyz, self.rgb, self.normals] if use_rgb else [self.xyz, self.normals]
+        return np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+
+
+def valid_depth_mask(depth_m: np.ndarray) -> np.ndarray:
+    """Return the (H, W) mask of usable depth: finite and strictly positive."""
+    return np.isfinite(depth_m) & (depth_m > 0)
+
+
+def backproject(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.ndarray) -> np.ndarray:
+    """Back-project the pixels ``pixel_index`` of ``depth_m`` (H, W) with intrinsics K to (N, 3)."""
+    width = depth_m.shape[1]
+    v, u = np.divmod(pixel_index, width)
+    z = depth_m.reshape(-1)[pixel_index].astype(np.float64)
+    x = (u - K[0, 2]) * z / K[0, 0]
+    y = (v - K[1, 2]) * z / K[1, 1]
+    return np.stack([x, y, z], axis=1).astype(np.float32)
+
+
+def estimate_normals(xyz: np.ndarray, knn: int = 30) -> np.ndarray:
+    """
+    Estimate unit normals of (N, 3) points by PCA over ``knn`` neighbours (Open3D).
+
+    Normals are oriented towards the camera at the origin. Returns (N, 3) float32.
+    """
+    import open3d as o3d
+
+    if len(xyz) == 0:
+        return np.zeros((0, 3), np.float32)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz.astype(np.float64)))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(max(3, min(knn, len(xyz)))))
+    normals = np.asarray(pcd.normals, dtype=np.float32)
+    flip = np.einsum('ij,ij->i', normals, xyz) > 0
+    normals[flip] *= -1
+    return normals
+
+
+def rgbd_to_cloud(
+    rgb: np.ndarray,
+    depth_m: np.ndarray,
+    K: np.ndarray,
+    *,
+    normals_knn: int = 30,
+    num_points: int | None = None,
+    rng: np.random.Generator | None = None,
+) -> Cloud:
+    """
+    Build a cloud from colour (H, W, 3) uint8, depth (H, W) metres and intrinsics K (3, 3).
+
+    Invalid depth (0 or NaN) is skipped. With ``num_points`` the valid pixels are first sampled
+    uniformly without replacement (``rng``, seeded by the caller) and normals are estimated on
+    the sample, which is what the segmenters consume.
+    """
+    valid = np.flatnonzero(valid_depth_mask(depth_m).reshape(-1))
+    if num_points is not None and len(valid) > num_points:
+        rng = rng if rng is not None else np.random.default_rng(0)
+        valid = np.sort(rng.choice(valid, size=num_points, replace=False))
+    xyz = backproject(depth_m, K, valid)
+    colours = rgb.reshape(-1, 3)[valid].astype(np.float32) / 255.0
+    normals = estimate_normals(xyz, normals_knn)
+    return Cloud(xyz, colours, normals, valid.astype(np.int64), tuple(depth_m.shape[:2]))
+
+
+def sample_cloud(
+    cloud: Cloud, num_points: int, rng: np.random.Generator, *, pad: bool = False,
+) -> tuple[Cloud, np.ndarray]:
+    """
+    Sample ``num_points`` points uniformly without replacement.
+
+    Returns the sample and its indices into ``cloud``. A smaller cloud is returned whole, or,
+    with ``pad``, topped up by repeating random points so the sample has exactly
+    ``num_points`` (for fixed-size network input).
+    """
+    n = len(cloud)
+    if n > num_points:
+        index = np.sort(rng.choice(n, size=num_points, replace=False))
+    elif pad and n > 0:
+        index = np.concatenate([np.arange(n), rng.integers(0, n, num_points - n)])
+    else:
+        index = np.arange(n)
+    return cloud.subset(index), index
+
+
+def labels_to_image(
+    sample_xyz: np.ndarray,
+    sample_labels: np.ndarray,
+    full_xyz: np.ndarray,
+    full_pixel_index: np.ndarray,
+    image_shape: tuple[int, int],
+) -> np.ndarray:
+    """
+    Give every valid pixel the label of its nearest sampled point (3-D distance).
+
+    ``sample_xyz`` (n, 3) with ``sample_labels`` (n,), ``full_xyz`` (N, 3) the points of all
+    valid pixels at ``full_pixel_index`` (N,). Returns (H, W) int32, 0 where depth is invalid.
+    """
+    image = np.zeros(image_shape[0] * image_shape[1], np.int32)
+    if len(sample_xyz) and len(full_xyz):
+        _, nearest = cKDTree(sample_xyz).query(full_xyz, k=1, workers=-1)
+        image[full_pixel_index] = np.asarray(sample_labels, np.int32)[nearest]
+    return image.reshape(image_shape)

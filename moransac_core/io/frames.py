@@ -1,0 +1,144 @@
+"""
+The frame: one RGB-D image with intrinsics and optional ground truth, stored as ``.npz``.
+
+Keys of the file format:
+
+``rgb``       (H, W, 3) uint8
+``depth``     (H, W) float32 metres (0 or NaN = invalid), or uint16 with ``depth_scale``
+``depth_scale`` scalar, metres per unit (uint16 depth only)
+``K``         (3, 3) float64 pinhole intrinsics
+``labels``    optional (H, W) int32 plane instances (0 = non-planar/unassigned, -1 = ignore)
+``objects``   optional (H, W) int32 object ids (0 = background)
+``normals``   optional (H, W, 3) float32 ground-truth surface normals (synthetic frames)
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from moransac_core.errors import FrameError
+
+
+@dataclass
+class Frame:
+    """An RGB-D frame in memory; ``depth_m`` is float32 metres with 0 marking invalid pixels."""
+
+    rgb: np.ndarray
+    depth_m: np.ndarray
+    K: np.ndarray
+    labels: np.ndarray | None = None
+    objects: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    name: str = 'frame'
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return int(self.depth_m.shape[0]), int(self.depth_m.shape[1])
+
+
+def _depth_to_metres(depth: np.ndarray, scale: float | None, where: str) -> np.ndarray:
+    if depth.ndim != 2:
+        raise FrameError(f'{where}: depth must be (H, W), got shape {depth.shape}')
+    if np.issubdtype(depth.dtype, np.integer):
+        if scale is None:
+            raise FrameError(f'{where}: integer depth needs depth_scale (metres per unit)')
+        if not np.isfinite(scale) or scale <= 0:
+            raise FrameError(f'{where}: depth_scale must be positive and finite, got {scale}')
+        return depth.astype(np.float32) * np.float32(scale)
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise FrameError(f'{where}: depth dtype {depth.dtype} is neither float nor uint16')
+    depth = depth.astype(np.float32, copy=True)
+    if np.isinf(depth).any():
+        raise FrameError(f'{where}: depth contains infinite values')
+    depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+    return depth
+
+
+def validate_frame(frame: Frame, where: str | None = None) -> Frame:
+    """
+    Check shapes, dtypes and physical plausibility; raise FrameError with one clear line.
+
+    Returns the frame so calls can be chained.
+    """
+    where = where or frame.name
+    rgb, depth, K = frame.rgb, frame.depth_m, frame.K
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise FrameError(f'{where}: rgb must be (H, W, 3), got shape {rgb.shape}')
+    if rgb.dtype != np.uint8:
+        raise FrameError(f'{where}: rgb must be uint8, got {rgb.dtype}')
+    if depth.shape != rgb.shape[:2]:
+        raise FrameError(f'{where}: depth shape {depth.shape} does not match rgb {rgb.shape[:2]}')
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        raise FrameError(f'{where}: K must be a finite (3, 3) matrix, got shape {K.shape}')
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(np.linalg.det(K)) < 1e-9:
+        raise FrameError(f'{where}: K is singular or has non-positive focal lengths')
+    if not (np.isfinite(depth) & (depth > 0)).any():
+        raise FrameError(f'{where}: depth has no valid pixel (all zero or NaN)')
+    for key in ('labels', 'objects'):
+        value = getattr(frame, key)
+        if value is None:
+            continue
+        if value.shape != depth.shape:
+            raise FrameError(f'{where}: {key} shape {value.shape} does not match depth {depth.shape}')
+        if not np.issubdtype(value.dtype, np.integer):
+            raise FrameError(f'{where}: {key} must be an integer array, got {value.dtype}')
+    if frame.normals is not None and frame.normals.shape != rgb.shape:
+        raise FrameError(f'{where}: normals shape {frame.normals.shape} must be (H, W, 3)')
+    return frame
+
+
+def frame_from_arrays(arrays: dict[str, np.ndarray], name: str) -> Frame:
+    """Build and validate a frame from the file format's keys (see the module docstring)."""
+    for key in ('rgb', 'depth', 'K'):
+        if key not in arrays:
+            raise FrameError(f'{name}: missing key {key!r} (need rgb, depth, K)')
+    scale = float(arrays['depth_scale']) if 'depth_scale' in arrays else None
+    frame = Frame(
+        rgb=np.asarray(arrays['rgb']),
+        depth_m=_depth_to_metres(np.asarray(arrays['depth']), scale, name),
+        K=np.asarray(arrays['K'], dtype=np.float64),
+        labels=_optional_int(arrays, 'labels'),
+        objects=_optional_int(arrays, 'objects'),
+        normals=np.asarray(arrays['normals'], np.float32) if 'normals' in arrays else None,
+        name=name,
+    )
+    return validate_frame(frame)
+
+
+def _optional_int(arrays: dict[str, np.ndarray], key: str) -> np.ndarray | None:
+    if key not in arrays:
+        return None
+    value = np.asarray(arrays[key])
+    return value.astype(np.int32) if np.issubdtype(value.dtype, np.integer) else value
+
+
+def load_frame(path: str | Path) -> Frame:
+    """Load and validate a frame ``.npz``; any problem raises FrameError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FrameError(f'{path}: no such file')
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise FrameError(f'{path}: not a readable .npz file ({exc})') from exc
+    return frame_from_arrays(arrays, str(path))
+
+
+def save_frame(path: str | Path, frame: Frame, compress: bool = True) -> Path:
+    """Write ``frame`` as ``.npz`` (float32 metres depth). Returns the path written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {
+        'rgb': frame.rgb, 'depth': frame.depth_m.astype(np.float32), 'K': frame.K,
+    }
+    for key in ('labels', 'objects', 'normals'):
+        value = getattr(frame, key)
+        if value is not None:
+            arrays[key] = value
+    (np.savez_compressed if compress else np.savez)(path, **arrays)
+    return path

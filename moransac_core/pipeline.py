@@ -1,0 +1,88 @@
+"""
+Frame-level segmentation: RGB-D frame -> sampled 9-D cloud -> plane segmenter -> label image.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from moransac_core.errors import ConfigError
+from moransac_core.geometry.cloud import backproject, labels_to_image, rgbd_to_cloud
+from moransac_core.io.frames import Frame
+from moransac_core.segmentation import PlaneSegmenter
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """
+    How a frame becomes the cloud a segmenter sees.
+
+    Attributes
+    ----------
+    num_points : points sampled uniformly from the valid pixels (the paper uses 32768).
+    normals_knn : neighbours of the PCA normal estimate (Open3D), on the sample.
+    seed : seed of the pixel sampling; the same seed and frame give the same cloud.
+
+    """
+
+    num_points: int = 32768
+    normals_knn: int = 30
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 64 <= self.num_points <= 1_000_000:
+            raise ConfigError(f'num_points must be in [64, 1e6], got {self.num_points}')
+        if not 3 <= self.normals_knn <= 200:
+            raise ConfigError(f'normals_knn must be in [3, 200], got {self.normals_knn}')
+
+
+@dataclass
+class FrameResult:
+    """
+    Plane instances of one frame.
+
+    Attributes
+    ----------
+    labels : (H, W) int32, 0 = unassigned or invalid depth, 1..M = plane instance.
+    planes : (M, 4) float64, row ``i`` is the plane of label ``i + 1`` (camera frame).
+    seconds : wall time of the segmentation (cloud, segmenter, back-projection of labels).
+    stage_seconds : wall time per stage.
+
+    """
+
+    labels: np.ndarray
+    planes: np.ndarray
+    seconds: float
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+
+def segment_frame(
+    frame: Frame, segmenter: PlaneSegmenter, config: PipelineConfig = PipelineConfig(),
+) -> FrameResult:
+    """Segment one validated frame; labels reach every valid pixel through its nearest sample."""
+    stages: dict[str, float] = {}
+    start = tick = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal tick
+        now = time.perf_counter()
+        stages[stage] = now - tick
+        tick = now
+
+    cloud = rgbd_to_cloud(
+        frame.rgb, frame.depth_m, frame.K, normals_knn=config.normals_knn,
+        num_points=config.num_points, rng=np.random.default_rng(config.seed),
+    )
+    lap('cloud')
+    segmentation = segmenter.segment(cloud)
+    lap('segment')
+    depth = frame.depth_m
+    valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).reshape(-1))
+    labels = labels_to_image(
+        cloud.xyz, segmentation.labels, backproject(depth, frame.K, valid), valid, frame.shape,
+    )
+    lap('labels')
+    return FrameResult(labels, segmentation.planes, time.perf_counter() - start, stages)

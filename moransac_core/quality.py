@@ -1,0 +1,30 @@
+"""Label-free measures of a segmentation, for real frames without ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from moransac_core.geometry.cloud import backproject, valid_depth_mask
+from moransac_core.io.frames import Frame
+from moransac_core.pipeline import FrameResult
+
+
+def cluster_quality(frame: Frame, result: FrameResult) -> dict[str, float]:
+    """
+    Coverage and planarity of a frame's clusters.
+
+    ``coverage``: fraction of valid pixels with a label. ``median_rms_mm``: median over
+    clusters of the RMS distance of their pixels' points to the cluster's plane.
+    """
+    valid = np.flatnonzero(valid_depth_mask(frame.depth_m).reshape(-1))
+    labels = result.labels.reshape(-1)[valid]
+    xyz = backproject(frame.depth_m, frame.K, valid).astype(np.float64)
+    rms = []
+    for label, plane in enumerate(result.planes, start=1):
+        points = xyz[labels == label]
+        if len(points):
+            rms.append(float(np.sqrt(np.mean((points @ plane[:3] + plane[3]) ** 2))))
+    return {
+        'coverage': float(np.mean(labels > 0)) if len(labels) else 0.0,
+        'median_rms_mm': float(np.median(rms) * 1e3) if rms else float('nan'),
+    }

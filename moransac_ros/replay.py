@@ -1,0 +1,15 @@
+"""The `replay` node (`ros2 run moransac_ros replay`); a placeholder until the ROS issue."""
+
+import sys
+
+from moransac_ros._placeholder import not_implemented
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of `ros2 run moransac_ros replay`."""
+    del argv
+    return not_implemented('replay')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
