@@ -13,7 +13,7 @@ TCMALLOC := /usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4
 DEMO_OUT ?= out/demo
 PYTEST_ARGS ?=
 
-.PHONY: demo test lint venv system-deps clean
+.PHONY: demo test lint venv install system-deps clean
 
 venv: $(STAMP)
 
@@ -33,16 +33,22 @@ $(STAMP): requirements.txt requirements-ros.txt requirements-dev.txt setup.py pa
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q '$(TORCH_SPEC)'
 	$(PIP) install -q -r requirements.txt -r requirements-ros.txt -r requirements-dev.txt
-	$(PIP) install -q --no-deps --no-build-isolation -e .
 	@touch $@
+
+# The package itself, reinstalled on every run (a few seconds) so that the installed node
+# executables under .venv/lib/moransac_ros/ always run the current source.
+install: $(STAMP)
+	@rm -rf build
+	@$(PIP) install -q --no-deps --no-build-isolation --force-reinstall . \
+	  >$(VENV)/moransac-install.log 2>&1 || { cat $(VENV)/moransac-install.log; exit 1; }
 
 # tcmalloc speeds up batched CPU tensor work; used when present.
 PRELOAD = $(if $(wildcard $(TCMALLOC)),LD_PRELOAD=$(TCMALLOC))
 
-demo: $(STAMP)
+demo: install
 	$(PRELOAD) $(VENV)/bin/moransac demo --out $(DEMO_OUT)
 
-test: $(STAMP)
+test: install
 	$(VENV)/bin/ruff check .
 	$(PRELOAD) $(PY) -m pytest -q $(PYTEST_ARGS)
 

@@ -15,6 +15,7 @@ Keys of the file format:
 from __future__ import annotations
 
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,7 +84,9 @@ def validate_frame(frame: Frame, where: str | None = None) -> Frame:
         if value is None:
             continue
         if value.shape != depth.shape:
-            raise FrameError(f'{where}: {key} shape {value.shape} does not match depth {depth.shape}')
+            raise FrameError(
+                f'{where}: {key} shape {value.shape} does not match depth {depth.shape}'
+            )
         if not np.issubdtype(value.dtype, np.integer):
             raise FrameError(f'{where}: {key} must be an integer array, got {value.dtype}')
     if frame.normals is not None and frame.normals.shape != rgb.shape:
@@ -96,11 +99,18 @@ def frame_from_arrays(arrays: dict[str, np.ndarray], name: str) -> Frame:
     for key in ('rgb', 'depth', 'K'):
         if key not in arrays:
             raise FrameError(f'{name}: missing key {key!r} (need rgb, depth, K)')
-    scale = float(arrays['depth_scale']) if 'depth_scale' in arrays else None
+    try:
+        scale = float(arrays['depth_scale']) if 'depth_scale' in arrays else None
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f'{name}: depth_scale must be one number ({exc})') from exc
+    try:
+        K = np.asarray(arrays['K'], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f'{name}: K must be a numeric (3, 3) matrix ({exc})') from exc
     frame = Frame(
         rgb=np.asarray(arrays['rgb']),
         depth_m=_depth_to_metres(np.asarray(arrays['depth']), scale, name),
-        K=np.asarray(arrays['K'], dtype=np.float64),
+        K=K,
         labels=_optional_int(arrays, 'labels'),
         objects=_optional_int(arrays, 'objects'),
         normals=np.asarray(arrays['normals'], np.float32) if 'normals' in arrays else None,
@@ -122,9 +132,12 @@ def load_frame(path: str | Path) -> Frame:
     if not path.is_file():
         raise FrameError(f'{path}: no such file')
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise FrameError(f'{path}: holds a single array, not a frame .npz archive')
+        with data:
             arrays = {key: data[key] for key in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise FrameError(f'{path}: not a readable .npz file ({exc})') from exc
     return frame_from_arrays(arrays, str(path))
 
@@ -132,6 +145,8 @@ def load_frame(path: str | Path) -> Frame:
 def save_frame(path: str | Path, frame: Frame, compress: bool = True) -> Path:
     """Write ``frame`` as ``.npz`` (float32 metres depth). Returns the path written."""
     path = Path(path)
+    if path.suffix != '.npz':  # numpy appends it; return the file actually written
+        path = path.with_name(path.name + '.npz')
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, np.ndarray] = {
         'rgb': frame.rgb, 'depth': frame.depth_m.astype(np.float32), 'K': frame.K,
