@@ -42,7 +42,7 @@ class PlaneSegmenter(Protocol):
 
 
 def relabel_compact(labels: np.ndarray, planes: np.ndarray) -> Segmentation:
-    """Renumber labels to 1..M in order of first appearance of non-empty ones; 0 stays 0."""
+    """Renumber the non-empty labels to 1..M in increasing order of their old value; 0 stays 0."""
     labels = np.asarray(labels, np.int64)
     used = np.unique(labels[labels > 0])
     lookup = np.zeros(int(labels.max(initial=0)) + 1, np.int32)
