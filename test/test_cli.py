@@ -41,8 +41,8 @@ def frame_files(tmp_path: Path) -> dict[str, Path]:
 
 def test_segment_writes_good_frames_and_reports_each_bad_one(frame_files, tmp_path) -> None:
     out = tmp_path / 'out'
-    done = moransac('segment', *map(str, frame_files.values()), '--method', 'ransac',
-                    '--out', str(out), '--num-points', '4000', '--overlay')
+    done = moransac('segment', *map(str, frame_files.values()), '--method', 'ops',
+                    '--out', str(out), '--num-points', '16000', '--overlay')
     assert done.returncode == 1
     errors = done.stderr.strip().splitlines()
     assert 'Traceback' not in done.stderr
@@ -59,7 +59,7 @@ def test_segment_writes_good_frames_and_reports_each_bad_one(frame_files, tmp_pa
     np.testing.assert_allclose(np.linalg.norm(planes[:, :3], axis=1), 1, atol=1e-6)
     assert 0 < seconds < 60
     truth = analytic_frame().labels
-    for label in (1, 2, 3):  # each true plane is mostly one cluster
+    for label in (1, 2, 3):  # each true plane is mostly one cluster (ops gets this scene right)
         values, counts = np.unique(labels[truth == label], return_counts=True)
         assert counts.max() / counts.sum() > 0.9 and values[counts.argmax()] > 0
 
@@ -114,7 +114,7 @@ def test_demo_writes_overlays_and_summary(tmp_path) -> None:
     for name in ('0000-color.png', '0000-depth.png', 'camera_params.json'):
         shutil.copy(ROOT / 'data' / 'lab_tabletop' / name, lab / name)
     out = tmp_path / 'demo'
-    done = moransac('demo', '--frames', str(lab), '--out', str(out), '--num-points', '8000')
+    done = moransac('demo', '--frames', str(lab), '--out', str(out))
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert [row['frame'] for row in summary['frames']] == ['0000']
