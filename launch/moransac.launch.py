@@ -21,7 +21,7 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument('params_file',
                               default_value=os.path.join(share, 'config', 'segmenter.yaml'),
-                              description='YAML with the nodes\' parameters, keyed by node name'),
+                              description="YAML with the nodes' parameters, keyed by node name"),
         DeclareLaunchArgument('bag', default_value='',
                               description='rosbag2 folder to replay; empty for a live camera'),
         Node(package='moransac_ros', executable='segmenter', name='segmenter',

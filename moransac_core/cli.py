@@ -23,7 +23,8 @@ def _floats(text: str) -> list[float]:
     try:
         return [float(item) for item in _split_list(text)]
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f'expected comma-separated numbers, got {text!r}') from exc
+        message = f'expected comma-separated numbers, got {text!r}'
+        raise argparse.ArgumentTypeError(message) from exc
 
 
 def _positive_int(text: str) -> int:

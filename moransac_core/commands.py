@@ -35,7 +35,8 @@ def save_result(path: Path, result: FrameResult) -> None:
     """Write a segmentation as ``.npz`` with ``labels``, ``planes`` and ``seconds``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, labels=result.labels.astype(np.int32),
-                        planes=result.planes.astype(np.float64), seconds=np.float64(result.seconds))
+                        planes=result.planes.astype(np.float64),
+                        seconds=np.float64(result.seconds))
 
 
 def segment(args: argparse.Namespace) -> int:

@@ -13,7 +13,7 @@ import numpy as np
 from moransac_core.errors import FrameError
 from moransac_core.io.frames import Frame
 from moransac_core.metrics import evaluate_labels
-from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.pipeline import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.segmentation import PlaneSegmenter
 
 METRICS = ('voi', 'ri', 'sc')
@@ -62,7 +62,7 @@ def evaluate_methods(
     frames: Iterable[tuple[str, Frame | FrameError]],
     segmenters: dict[str, PlaneSegmenter],
     voxels_m: list[float],
-    pipeline: PipelineConfig = PipelineConfig(),
+    pipeline: PipelineConfig | None = None,
     total: int | None = None,
     progress: bool = True,
 ) -> EvalReport:
@@ -74,6 +74,7 @@ def evaluate_methods(
     """
     from tqdm import tqdm
 
+    pipeline = pipeline or PipelineConfig()
     report = EvalReport(list(segmenters), list(voxels_m))
     for name in segmenters:
         report.scores[name] = {v: [] for v in voxels_m}
@@ -90,9 +91,10 @@ def evaluate_methods(
             bar.update(len(segmenters))
             continue
         report.frames.append(frame_name)
+        prepared = prepare_cloud(frame, pipeline)  # one cloud for all methods, timed in each
         for name, segmenter in segmenters.items():
             bar.set_postfix_str(name)
-            result = segment_frame(frame, segmenter, pipeline)
+            result = segment_frame(frame, segmenter, pipeline, prepared)
             report.seconds[name].append(result.seconds)
             for voxel in voxels_m:
                 report.scores[name][voxel].append(

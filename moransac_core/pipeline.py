@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from moransac_core.errors import ConfigError
-from moransac_core.geometry.cloud import backproject, labels_to_image, rgbd_to_cloud
+from moransac_core.geometry.cloud import Cloud, backproject, labels_to_image, rgbd_to_cloud
 from moransac_core.io.frames import Frame
 from moransac_core.segmentation import PlaneSegmenter
 
@@ -59,30 +59,46 @@ class FrameResult:
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
-def segment_frame(
-    frame: Frame, segmenter: PlaneSegmenter, config: PipelineConfig = PipelineConfig(),
-) -> FrameResult:
-    """Segment one validated frame; labels reach every valid pixel through its nearest sample."""
-    stages: dict[str, float] = {}
-    start = tick = time.perf_counter()
+@dataclass(frozen=True)
+class PreparedCloud:
+    """The sampled cloud of a frame and the wall time it took to build it."""
 
-    def lap(stage: str) -> None:
-        nonlocal tick
-        now = time.perf_counter()
-        stages[stage] = now - tick
-        tick = now
+    cloud: Cloud
+    seconds: float
 
+
+def prepare_cloud(frame: Frame, config: PipelineConfig = PipelineConfig()) -> PreparedCloud:
+    """Sample the frame's valid pixels and estimate normals (the segmenters' input)."""
+    start = time.perf_counter()
     cloud = rgbd_to_cloud(
         frame.rgb, frame.depth_m, frame.K, normals_knn=config.normals_knn,
         num_points=config.num_points, rng=np.random.default_rng(config.seed),
     )
-    lap('cloud')
-    segmentation = segmenter.segment(cloud)
-    lap('segment')
+    return PreparedCloud(cloud, time.perf_counter() - start)
+
+
+def segment_frame(
+    frame: Frame,
+    segmenter: PlaneSegmenter,
+    config: PipelineConfig = PipelineConfig(),
+    prepared: PreparedCloud | None = None,
+) -> FrameResult:
+    """
+    Segment one validated frame; labels reach every valid pixel through its nearest sample.
+
+    ``prepared`` (from :func:`prepare_cloud` with the same config) lets several segmenters
+    share one cloud; its build time still counts in each result's ``seconds``.
+    """
+    prepared = prepared if prepared is not None else prepare_cloud(frame, config)
+    stages = {'cloud': prepared.seconds}
+    start = time.perf_counter()
+    segmentation = segmenter.segment(prepared.cloud)
+    stages['segment'] = time.perf_counter() - start
     depth = frame.depth_m
     valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).reshape(-1))
     labels = labels_to_image(
-        cloud.xyz, segmentation.labels, backproject(depth, frame.K, valid), valid, frame.shape,
+        prepared.cloud.xyz, segmentation.labels, backproject(depth, frame.K, valid), valid,
+        frame.shape,
     )
-    lap('labels')
-    return FrameResult(labels, segmentation.planes, time.perf_counter() - start, stages)
+    stages['labels'] = time.perf_counter() - start - stages['segment']
+    return FrameResult(labels, segmentation.planes, sum(stages.values()), stages)

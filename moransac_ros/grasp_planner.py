@@ -1,4 +1,7 @@
-"""The `grasp_planner` node (`ros2 run moransac_ros grasp_planner`); a placeholder until the ROS issue."""
+"""
+The `grasp_planner` node (`ros2 run moransac_ros grasp_planner`), a placeholder until the
+ROS issue.
+"""
 
 import sys
 

@@ -1,4 +1,6 @@
-"""The `replay` node (`ros2 run moransac_ros replay`); a placeholder until the ROS issue."""
+"""
+The `replay` node (`ros2 run moransac_ros replay`); a placeholder until the ROS issue.
+"""
 
 import sys
 

@@ -1,4 +1,6 @@
-"""The `segmenter` node (`ros2 run moransac_ros segmenter`); a placeholder until the ROS issue."""
+"""
+The `segmenter` node (`ros2 run moransac_ros segmenter`); a placeholder until the ROS issue.
+"""
 
 import sys
 

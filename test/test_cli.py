@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import analytic_frame
 
 from moransac_core.io.frames import load_frame, save_frame
-from helpers import analytic_frame
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,7 +10,8 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
 def test_segmenter_yaml_mirrors_pipeline_defaults() -> None:
-    params = yaml.safe_load((CONFIG / 'segmenter.yaml').read_text())['segmenter']['ros__parameters']
+    config = yaml.safe_load((CONFIG / 'segmenter.yaml').read_text())
+    params = config['segmenter']['ros__parameters']
     defaults = PipelineConfig()
     assert params['pipeline'] == {
         'num_points': defaults.num_points, 'normals_knn': defaults.normals_knn,

@@ -17,7 +17,8 @@ def test_backproject_matches_pinhole_by_hand(frame) -> None:
     v, u = 30, 40
     xyz = backproject(frame.depth_m, frame.K, np.array([v * frame.shape[1] + u]))[0]
     z = frame.depth_m[v, u]
-    expected = [(u - frame.K[0, 2]) * z / frame.K[0, 0], (v - frame.K[1, 2]) * z / frame.K[1, 1], z]
+    fx, fy, cx, cy = frame.K[0, 0], frame.K[1, 1], frame.K[0, 2], frame.K[1, 2]
+    expected = [(u - cx) * z / fx, (v - cy) * z / fy, z]
     np.testing.assert_allclose(xyz, expected, rtol=1e-6)
 
 
@@ -44,7 +45,7 @@ def test_normals_face_the_camera_and_are_vertical_on_a_flat_table(frame) -> None
 def test_sampling_is_seeded_sorted_and_pads_on_request(frame) -> None:
     full = rgbd_to_cloud(frame.rgb, frame.depth_m, frame.K)
     a, ia = sample_cloud(full, 500, np.random.default_rng(1))
-    b, ib = sample_cloud(full, 500, np.random.default_rng(1))
+    _, ib = sample_cloud(full, 500, np.random.default_rng(1))
     np.testing.assert_array_equal(ia, ib)
     assert len(a) == 500 and len(np.unique(ia)) == 500 and (np.diff(ia) > 0).all()
     small = full.subset(np.arange(10))
@@ -55,7 +56,7 @@ def test_sampling_is_seeded_sorted_and_pads_on_request(frame) -> None:
 
 def test_labels_reach_every_valid_pixel_from_nearest_sample(frame) -> None:
     full = rgbd_to_cloud(frame.rgb, frame.depth_m, frame.K)
-    sample, index = sample_cloud(full, 2000, np.random.default_rng(0))
+    sample, _ = sample_cloud(full, 2000, np.random.default_rng(0))
     truth = frame.labels.reshape(-1)[sample.pixel_index]
     image = labels_to_image(sample.xyz, truth, full.xyz, full.pixel_index, frame.shape)
     assert image.shape == frame.shape and image.dtype == np.int32

@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-CHECK = '''
+CHECK = """
 import importlib, pkgutil, sys
 import moransac_core
 for info in pkgutil.walk_packages(moransac_core.__path__, 'moransac_core.'):
@@ -12,7 +12,7 @@ ros = sorted(m for m in sys.modules
              if m.split('.')[0] in ('rclpy', 'rosbag2_py', 'launch', 'launch_ros')
              or m.split('.')[0].endswith('_msgs') or m.split('.')[0].endswith('_srvs'))
 print(len(list(pkgutil.walk_packages(moransac_core.__path__))), ros)
-'''
+"""
 
 
 def test_core_imports_no_ros_module() -> None:

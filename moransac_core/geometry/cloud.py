@@ -55,7 +55,7 @@ def valid_depth_mask(depth_m: np.ndarray) -> np.ndarray:
 
 
 def backproject(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.ndarray) -> np.ndarray:
-    """Back-project the pixels ``pixel_index`` of ``depth_m`` (H, W) with intrinsics K to (N, 3)."""
+    """Back-project pixels ``pixel_index`` (N,) of ``depth_m`` (H, W) through K to (N, 3)."""
     width = depth_m.shape[1]
     v, u = np.divmod(pixel_index, width)
     z = depth_m.reshape(-1)[pixel_index].astype(np.float64)

@@ -1,4 +1,4 @@
-"""Plane fitting and distances. A plane is ``(a, b, c, d)`` with unit normal and ``n . x + d = 0``."""
+"""Plane fitting and distances; a plane is ``(a, b, c, d)``, unit normal, ``n . x + d = 0``."""
 
 from __future__ import annotations
 
@@ -31,7 +31,9 @@ def fit_plane_svd(points: np.ndarray, weights: np.ndarray | None = None) -> np.n
     return orient_towards_origin(np.append(normal, -normal @ centroid))
 
 
-def point_plane_distance(points: np.ndarray, plane: np.ndarray, signed: bool = False) -> np.ndarray:
+def point_plane_distance(
+    points: np.ndarray, plane: np.ndarray, signed: bool = False,
+) -> np.ndarray:
     """Distance (N,) of (N, 3) points to one plane (4,); absolute unless ``signed``."""
     d = np.asarray(points, dtype=np.float64) @ np.asarray(plane[:3]) + plane[3]
     return d if signed else np.abs(d)
