@@ -1,0 +1,64 @@
+"""The depth camera: D435-like intrinsics and random poses looking down at the clutter."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from moransac_core.synthetic.config import SyntheticConfig
+from moransac_core.synthetic.kinds import KIND_SPECS
+from moransac_core.synthetic.obb import obb_overlaps
+from moransac_core.synthetic.poses import look_at, rot_z
+from moransac_core.synthetic.scene import Scene
+
+_EYE_CLEARANCE_M = 0.08  # the camera keeps this far from every object's bounding box
+
+
+def intrinsics(config: SyntheticConfig | None = None) -> np.ndarray:
+    """Return the (3, 3) pinhole matrix of ``config`` (D435 640x480 by default)."""
+    config = config if config is not None else SyntheticConfig()
+    return np.array([[config.fx_px, 0.0, config.cx_px],
+                     [0.0, config.fy_px, config.cy_px],
+                     [0.0, 0.0, 1.0]])
+
+
+def camera_tilt_deg(T_world_cam: np.ndarray) -> float:
+    """Angle between the optical axis and straight down, degrees."""
+    return float(np.degrees(np.arccos(np.clip(-T_world_cam[2, 2], -1.0, 1.0))))
+
+
+def sample_camera_pose(rng: np.random.Generator, scene: Scene,
+                       config: SyntheticConfig | None = None, attempts: int = 50) -> np.ndarray:
+    """
+    Return ``T_world_cam`` (4, 4; optical frame) looking down at the scene's clutter.
+
+    The optical axis passes near ``scene.focus_xy_m`` at the kind's distance, tilted
+    ``camera_tilt_deg_min..max`` from vertical, at a random azimuth (the side facing away from
+    a wall, if any), with a little roll. Poses whose eye comes near an object are redrawn.
+    """
+    config = config if config is not None else SyntheticConfig()
+    spec = KIND_SPECS[scene.kind]
+    boxes = [o.oriented_box() for o in scene.objects]
+    centres = np.array([b[0] for b in boxes]).reshape(-1, 3)
+    axes = np.array([b[1] for b in boxes]).reshape(-1, 3, 3)
+    halves = np.array([b[2] for b in boxes]).reshape(-1, 3)
+    T = np.eye(4)
+    for _ in range(attempts):
+        target = np.append(scene.focus_xy_m + rng.normal(0.0, spec.focus_jitter_m, 2),
+                           rng.uniform(0.0, 0.03))
+        tilt = np.deg2rad(rng.uniform(config.camera_tilt_deg_min, config.camera_tilt_deg_max))
+        distance = rng.uniform(*spec.camera_distance_m)
+        if scene.has_wall:  # the wall is at +y: look from the -y side
+            azimuth = -np.pi / 2 + rng.uniform(-1.2, 1.2)
+        else:
+            azimuth = rng.uniform(0.0, 2 * np.pi)
+        offset = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
+                           np.cos(tilt)])
+        eye = target + distance * offset
+        forward = -np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+        T = look_at(eye, target, forward)
+        roll = np.deg2rad(rng.uniform(-config.camera_roll_deg_max, config.camera_roll_deg_max))
+        T[:3, :3] = T[:3, :3] @ rot_z(roll)
+        near = obb_overlaps(eye, np.eye(3), np.full(3, _EYE_CLEARANCE_M), centres, axes, halves)
+        if not near.any():
+            return T
+    return T
