@@ -19,6 +19,7 @@ def prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
     prefix = tmp_path_factory.mktemp('prefix')
     subprocess.run(
         [sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation',
+         '--ignore-installed',  # else pip uninstalls the venv's own copy first
          '--prefix', str(prefix), str(ROOT)],
         check=True, capture_output=True, text=True)
     return prefix
