@@ -65,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument('--voxel', type=_floats, default=[0.005],
                           help='voxel size(s) in metres, comma-separated for a sweep')
     evaluate.add_argument('--json', type=Path, default=None, help='write all results as JSON')
+    evaluate.add_argument('--plot', type=Path, default=None,
+                          help='write a PNG of RI/SC/VOI against voxel size')
     _add_pipeline_options(evaluate)
 
     demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')

@@ -14,7 +14,7 @@ from moransac_core.pipeline import FrameResult, PipelineConfig, segment_frame
 
 # The method `make demo` uses when none is named: the best one this build can run, by the
 # synthetic benchmark in docs/BENCHMARKS.md.
-DEMO_METHOD_PREFERENCE = ('mo-ransac', 'ops', 'ransac')
+DEMO_METHOD_PREFERENCE = ('mo-ransac', 'o3d-patches', 'ops')
 DEMO_FRAMES = Path('data/lab_tabletop')
 
 
@@ -84,7 +84,7 @@ def _frame_source(args: argparse.Namespace):
 def evaluate(args: argparse.Namespace) -> int:
     """``moransac eval``: markdown table per voxel size, JSON with per-frame numbers."""
     from moransac_core.errors import MethodUnavailableError
-    from moransac_core.evaluation import evaluate_methods, markdown_table
+    from moransac_core.evaluation import evaluate_methods, markdown_table, plot_voxel_sweep
     from moransac_core.methods import METHODS, make_segmenter
 
     names = args.methods or list(METHODS)
@@ -106,6 +106,8 @@ def evaluate(args: argparse.Namespace) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report.to_json(), indent=1))
+    if args.plot:
+        plot_voxel_sweep(report, args.plot)
     return 1 if report.errors else 0
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -128,3 +129,30 @@ def markdown_table(report: EvalReport, voxel_m: float) -> str:
                  for k in METRICS]
         lines.append(f'| {method} | ' + ' | '.join(cells) + f' | {s["ms_per_frame"]:.0f} |')
     return '\n'.join(lines)
+
+
+def plot_voxel_sweep(report: EvalReport, path: Path) -> Path:
+    """Plot RI and SC against voxel size for every method (the paper's Fig. 3) as a PNG."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    voxels_mm = [v * 1000 for v in report.voxels_m]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, metric, title in zip(axes, METRICS[::-1], ('SC ↑', 'RI ↑', 'VOI ↓'), strict=True):
+        for method in report.methods:
+            values = [report.summary(method, v)[metric] for v in report.voxels_m]
+            ax.plot(voxels_mm, values, marker='o', label=method)
+        ax.set_xscale('log')
+        ax.set_xticks(voxels_mm, [f'{v:g}' for v in voxels_mm])
+        ax.set_xlabel('voxel size (mm)')
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f'{len(report.frames)} frames')
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

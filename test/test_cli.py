@@ -88,10 +88,12 @@ def test_synth_then_eval_on_the_folder(tmp_path) -> None:
     save_frame(tmp_path / 'syn' / 'zz_unlabelled.npz', unlabelled)
     report = tmp_path / 'eval.json'
     done = moransac('eval', '--frames', str(tmp_path / 'syn'), '--methods', 'ransac,ops',
-                    '--voxel', '0.005,0.01', '--json', str(report), '--num-points', '8000')
+                    '--voxel', '0.005,0.01', '--json', str(report), '--num-points', '8000',
+                    '--plot', str(tmp_path / 'sweep.png'))
     assert done.returncode == 1  # the unlabelled frame is reported, the others scored
     assert 'zz_unlabelled' in done.stderr and 'no ground-truth labels' in done.stderr
     assert done.stdout.count('| ransac |') == 2 and done.stdout.count('| ops |') == 2
+    assert (tmp_path / 'sweep.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     data = json.loads(report.read_text())
     assert len(data['frames']) == 2
     for voxel in ('0.005', '0.01'):
