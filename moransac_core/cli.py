@@ -69,6 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
                           help='write a PNG of RI/SC/VOI against voxel size')
     _add_pipeline_options(evaluate)
 
+    train = sub.add_parser('train', help='train the DPC network, self-supervised')
+    train.add_argument('--config', type=Path, required=True, help='config/train/*.yaml')
+    train.add_argument('--out', type=Path, default=None,
+                       help='run folder (default: out/train/<config name>)')
+    train.add_argument('--resume', action='store_true', help='continue from the last checkpoint')
+
     demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')
     demo.add_argument('--frames', type=Path, default=None, help='frame folder (default: lab)')
     demo.add_argument('--method', choices=METHODS, default=None,
@@ -86,6 +92,8 @@ def _add_pipeline_options(parser: argparse.ArgumentParser) -> None:
                         help='points sampled per frame')
     parser.add_argument('--sample-seed', type=int, default=defaults.seed,
                         help='seed of the point sampling')
+    parser.add_argument('--weights', type=Path, default=None,
+                        help='DPC checkpoint for mo-ransac (default: the shipped weights)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
 
 
@@ -96,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     handler = {
         'synth': commands.synth, 'segment': commands.segment,
-        'eval': commands.evaluate, 'demo': commands.demo,
+        'eval': commands.evaluate, 'demo': commands.demo, 'train': commands.train_model,
     }[args.command]
     try:
         return handler(args)

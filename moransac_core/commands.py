@@ -45,7 +45,7 @@ def segment(args: argparse.Namespace) -> int:
     from moransac_core.methods import make_segmenter
     from moransac_core.visualize import overlay, save_png
 
-    segmenter = make_segmenter(args.method, seed=args.sample_seed)
+    segmenter = make_segmenter(args.method, seed=args.sample_seed, weights_path=args.weights)
     config = _pipeline(args)
     failures = 0
     for path in args.frames:
@@ -91,7 +91,8 @@ def evaluate(args: argparse.Namespace) -> int:
     segmenters = {}
     for name in names:
         try:
-            segmenters[name] = make_segmenter(name, seed=args.sample_seed)
+            segmenters[name] = make_segmenter(name, seed=args.sample_seed,
+                                              weights_path=args.weights)
         except MethodUnavailableError as exc:
             if args.methods:
                 raise
@@ -111,6 +112,17 @@ def evaluate(args: argparse.Namespace) -> int:
     return 1 if report.errors else 0
 
 
+def train_model(args: argparse.Namespace) -> int:
+    """``moransac train``: self-supervised DPC training from a YAML recipe."""
+    from moransac_core.training import load_train_config, train
+
+    config = load_train_config(args.config)
+    out = args.out or Path('out/train') / args.config.stem
+    checkpoint = train(config, out, resume=args.resume)
+    print(f'trained weights: {checkpoint}')
+    return 0
+
+
 def _default_demo_frames() -> Path:
     """The lab frames beside the working directory, else beside the source tree."""
     if DEMO_FRAMES.is_dir():
@@ -118,30 +130,29 @@ def _default_demo_frames() -> Path:
     return Path(__file__).resolve().parents[1] / DEMO_FRAMES
 
 
-def _first_available(preference: tuple[str, ...], seed: int):
+def _first_available(preference: tuple[str, ...], args: argparse.Namespace):
+    """The first method of ``preference`` that can run; the last one's error propagates."""
     from moransac_core.errors import MethodUnavailableError
     from moransac_core.methods import make_segmenter
 
-    for name in preference:
+    for name in preference[:-1]:
         try:
-            return name, make_segmenter(name, seed=seed)
+            return name, make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
         except MethodUnavailableError:
             continue
-    raise MethodUnavailableError(f'none of {", ".join(preference)} is available')
+    name = preference[-1]
+    return name, make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
 
 
 def demo(args: argparse.Namespace) -> int:
     """``moransac demo``: segment the real lab frames, write overlays and a summary."""
     from moransac_core.io.datasets import iter_frames
-    from moransac_core.methods import make_segmenter
     from moransac_core.quality import cluster_quality
     from moransac_core.visualize import overlay, save_png, side_by_side
 
     frames_dir = args.frames or _default_demo_frames()
-    if args.method:
-        method, segmenter = args.method, make_segmenter(args.method, seed=args.sample_seed)
-    else:
-        method, segmenter = _first_available(DEMO_METHOD_PREFERENCE, args.sample_seed)
+    preference = (args.method,) if args.method else DEMO_METHOD_PREFERENCE
+    method, segmenter = _first_available(preference, args)
     config = _pipeline(args)
     rows, failures = [], 0
     for name, frame in iter_frames(frames_dir):

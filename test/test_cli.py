@@ -64,10 +64,13 @@ def test_segment_writes_good_frames_and_reports_each_bad_one(frame_files, tmp_pa
         assert counts.max() / counts.sum() > 0.9 and values[counts.argmax()] > 0
 
 
-def test_mo_ransac_unavailable_is_one_clear_line(frame_files, tmp_path) -> None:
-    done = moransac('segment', str(frame_files['good_a']), '--out', str(tmp_path / 'o'))
+def test_mo_ransac_without_weights_is_one_clear_line(frame_files, tmp_path) -> None:
+    missing = tmp_path / 'no_such_weights.pt'
+    done = moransac('segment', str(frame_files['good_a']), '--out', str(tmp_path / 'o'),
+                    '--method', 'mo-ransac', '--weights', str(missing))
     assert done.returncode == 2
     assert done.stderr.count('\n') == 1 and 'mo-ransac' in done.stderr
+    assert str(missing) in done.stderr
     assert not (tmp_path / 'o').exists()
 
 

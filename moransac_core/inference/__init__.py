@@ -1,0 +1,44 @@
+"""
+MO-RANSAC inference: the pipeline that runs split, DPC, per-cluster RANSAC and merge.
+
+* :mod:`~moransac_core.inference.config`: :class:`MORansacConfig`, every parameter, in
+  metres, and the variants (``rgbd``, ``depth``, ``fps-postprocess``).
+* :mod:`~moransac_core.inference.pipeline`: :class:`MORansacSegmenter` (the
+  :class:`~moransac_core.segmentation.PlaneSegmenter` of the three variants) and its stages,
+  each usable on its own.
+
+The merge itself (Algorithm 2) is :mod:`moransac_core.merge`; the network is
+:mod:`moransac_core.model`.
+"""
+
+from moransac_core.inference.config import (
+    DEFAULT_WEIGHTS,
+    NETWORK_SCOPES,
+    VARIANTS,
+    WEIGHTS_DIR,
+    MORansacConfig,
+)
+from moransac_core.inference.pipeline import (
+    METHOD_NAMES,
+    STAGES,
+    MORansacSegmenter,
+    finish,
+    fit_cluster_planes,
+    fit_planes_by_label,
+    split_parts,
+)
+
+__all__ = [
+    'DEFAULT_WEIGHTS',
+    'METHOD_NAMES',
+    'NETWORK_SCOPES',
+    'STAGES',
+    'VARIANTS',
+    'WEIGHTS_DIR',
+    'MORansacConfig',
+    'MORansacSegmenter',
+    'finish',
+    'fit_cluster_planes',
+    'fit_planes_by_label',
+    'split_parts',
+]

@@ -1,0 +1,159 @@
+"""
+Every parameter of MO-RANSAC inference, in one frozen dataclass.
+
+Lengths are metres (``_m``), in the camera frame; the network's own units never appear here
+(:mod:`moransac_core.model.config`). The defaults suit 32768-point tabletop clouds from a
+depth camera 0.5-1.5 m away (points about 5 mm apart, noise about 2 mm).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from moransac_core.errors import ConfigError
+from moransac_core.merge import MergeConfig
+
+VARIANTS = ('rgbd', 'depth', 'fps-postprocess')
+"""``rgbd``: DPC on 9-D points (xyz, rgb, normal), the paper's MO-RANSAC (RGB + Depth).
+``depth``: DPC on 6-D points (xyz, normal), MO-RANSAC (Depth). ``fps-postprocess``: the
+paper's ablation "FPS + PostProcess", no network: every point joins its nearest FPS seed on
+the original points (no votes), then the same planes and merge; it needs no weights."""
+
+NETWORK_SCOPES = ('parts', 'cloud')
+"""``parts``: the paper's inference, each K-means part is fed to DPC on its own. ``cloud``:
+one DPC pass over the whole cloud (one third of the network cost), the parts then only
+decide where the seeds go and which clusters the first merge stage compares."""
+
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / 'weights'
+"""Where the shipped DPC checkpoints live (``moransac_core/weights``)."""
+
+DEFAULT_WEIGHTS = {'rgbd': 'dpc_rgbd.pt', 'depth': 'dpc_depth.pt'}
+"""Checkpoint file name per variant, inside :data:`WEIGHTS_DIR`."""
+
+
+def _fail(owner: object, name: str, rule: str) -> None:
+    raise ConfigError(f'{type(owner).__name__}.{name} must be {rule}, got '
+                      f'{getattr(owner, name)!r}')
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+@dataclass(frozen=True)
+class MORansacConfig:
+    """
+    MO-RANSAC inference: split, DPC, per-cluster RANSAC, merge.
+
+    Attributes
+    ----------
+    variant : One of :data:`VARIANTS`.
+    num_parts : The cloud is split into this many parts by K-means on the per-point
+        features (9-D ``[xyz, rgb, normal]``, or 6-D ``[xyz, normal]`` for ``depth``), as
+        the paper's inference does with 3.
+    kmeans_fit_points : K-means is fitted on a random sample of at most this many points;
+        every point then joins its nearest centre.
+    kmeans_n_init : K-means restarts (scikit-learn's ``n_init``), seeded by the segmenter.
+    seeds_per_part : K, the farthest-point seeds (sub-plane clusters) per part.
+    max_network_points : A point set fed to the network (a part, or the cloud with
+        ``network_scope='cloud'``) with more points is sampled down to this many; the
+        others take the vote of their nearest sampled point. None: no limit. A set with
+        fewer points than the network needs (``DPCConfig.min_points``) is padded by
+        repeating random points, as ``sample_cloud(pad=True)`` does.
+    network_scope : One of :data:`NETWORK_SCOPES`.
+    ransac_threshold_m : Inlier distance of the plane RANSAC run on every cluster; a
+        cluster's set ``X_k`` for the merge is its inliers.
+    ransac_iterations : Three-point hypotheses per cluster.
+    ransac_max_points : Hypotheses are scored on at most this many random points of a
+        cluster; the inliers are then all its points near the plane found.
+    merge : β, γ, δ and U of Algorithm 2 (:class:`~moransac_core.merge.MergeConfig`).
+    min_cluster_points : Merged clusters with fewer points are dropped (label 0).
+    reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take
+        the cluster of their nearest kept neighbour within ``reassign_radius_m`` whose
+        plane they lie on (closer than ``ransac_threshold_m``); the others stay label 0.
+    reassign_radius_m : See ``reassign_outliers``.
+    weights_path : DPC checkpoint; None: ``moransac_core/weights/dpc_rgbd.pt`` or
+        ``dpc_depth.pt`` (:data:`DEFAULT_WEIGHTS`). Unused by ``fps-postprocess``.
+    device : Torch device of the network.
+    bf16 : Run the network under bfloat16 autocast (votes come back float32).
+    torch_threads : Intra-op threads of the network's forward pass (set around it, then
+        restored); None: torch's default. On a small machine shared with other busy
+        processes 1 can be several times faster than 2 (OpenMP threads that wait for each
+        other at every layer).
+
+    """
+
+    variant: str = 'rgbd'
+    num_parts: int = 3
+    kmeans_fit_points: int = 8192
+    kmeans_n_init: int = 1
+    seeds_per_part: int = 64
+    max_network_points: int | None = None
+    network_scope: str = 'parts'
+    ransac_threshold_m: float = 0.008
+    ransac_iterations: int = 50
+    ransac_max_points: int = 128
+    merge: MergeConfig = field(default_factory=MergeConfig)
+    min_cluster_points: int = 50
+    reassign_outliers: bool = True
+    reassign_radius_m: float = 0.02
+    weights_path: str | Path | None = None
+    device: str = 'cpu'
+    bf16: bool = True
+    torch_threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            _fail(self, 'variant', f'one of {VARIANTS}')
+        if self.network_scope not in NETWORK_SCOPES:
+            _fail(self, 'network_scope', f'one of {NETWORK_SCOPES}')
+        for name, low in (('num_parts', 1), ('kmeans_fit_points', 1), ('kmeans_n_init', 1),
+                          ('seeds_per_part', 1), ('ransac_iterations', 1),
+                          ('ransac_max_points', 3), ('min_cluster_points', 1)):
+            if not (_is_int(getattr(self, name)) and getattr(self, name) >= low):
+                _fail(self, name, f'an int >= {low}')
+        if self.kmeans_fit_points < self.num_parts:
+            _fail(self, 'kmeans_fit_points', f'>= num_parts ({self.num_parts})')
+        if self.torch_threads is not None and not (
+                _is_int(self.torch_threads) and self.torch_threads >= 1):
+            _fail(self, 'torch_threads', 'None or an int >= 1')
+        if self.max_network_points is not None and not (
+                _is_int(self.max_network_points) and self.max_network_points >= 1):
+            _fail(self, 'max_network_points', 'None or an int >= 1')
+        for name in ('ransac_threshold_m', 'reassign_radius_m'):
+            if not (_is_number(getattr(self, name)) and getattr(self, name) > 0):
+                _fail(self, name, 'a finite number > 0')
+        if not isinstance(self.merge, MergeConfig):
+            _fail(self, 'merge', 'a MergeConfig')
+        for name in ('reassign_outliers', 'bf16'):
+            if not isinstance(getattr(self, name), bool):
+                _fail(self, name, 'a bool')
+        if self.weights_path is not None and not isinstance(self.weights_path, (str, Path)):
+            _fail(self, 'weights_path', 'None or a path')
+        if not (isinstance(self.device, str) and self.device):
+            _fail(self, 'device', 'a torch device name')
+
+    @property
+    def uses_network(self) -> bool:
+        """Whether the variant runs DPC (all but ``fps-postprocess``)."""
+        return self.variant != 'fps-postprocess'
+
+    @property
+    def use_rgb(self) -> bool:
+        """Whether colour is part of the features (K-means and network): not for ``depth``."""
+        return self.variant != 'depth'
+
+    def resolved_weights_path(self) -> Path | None:
+        """Return the checkpoint to load: ``weights_path``, the default, or None without DPC."""
+        if not self.uses_network:
+            return None
+        if self.weights_path is not None:
+            return Path(self.weights_path)
+        return WEIGHTS_DIR / DEFAULT_WEIGHTS[self.variant]

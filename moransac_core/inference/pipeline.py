@@ -1,0 +1,404 @@
+"""
+MO-RANSAC inference on one cloud: split, DPC, per-cluster RANSAC, merge (Alg. 1 and 2).
+
+Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
+
+``split``
+    K-means (scikit-learn, seeded) on the per-point features divides the cloud into
+    ``num_parts`` parts (Sec. III-B, inference).
+``network``
+    Per part: DPC votes Δx (zero for ``fps-postprocess``), K farthest-point seeds on the
+    original points, every point joins the nearest voted seed (eq. 1). With
+    ``network_scope='cloud'`` the votes come from one pass over the whole cloud.
+``ransac``
+    One plane per sub-plane cluster by RANSAC on its original points, all clusters in one
+    batch (:func:`~moransac_core.ransac.ransac_planes_batched`).
+``merge``
+    Algorithm 2 on the clusters' inliers, within each part, then across parts
+    (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``).
+``finish``
+    Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
+
+Which points end up unassigned (label 0): a cluster's RANSAC outliers do not enter the merge
+(its set ``X_k`` is its inliers, so that a sub-cluster straddling an edge is judged by the
+surface it mostly lies on), nor do clusters with fewer than three points. After the merge,
+groups with fewer than ``min_cluster_points`` points are dropped. With ``reassign_outliers``
+every such point then takes the final cluster of its nearest kept neighbour (within
+``reassign_radius_m``, one of its 8 nearest) whose plane it lies on; the rest stay 0. The
+paper keeps every point in some cluster; here a point is labelled only if it lies on its
+cluster's plane, which is what a suction grasp needs. Final planes are least-squares fits
+(SVD) of each final cluster, normals facing the camera; labels are numbered by decreasing
+size.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from moransac_core.errors import ConfigError, MethodUnavailableError
+from moransac_core.geometry.cloud import Cloud
+from moransac_core.geometry.planes import orient_towards_origin
+from moransac_core.inference.config import MORansacConfig
+from moransac_core.merge import merge_clusters
+from moransac_core.ransac import INVALID_PLANE, is_valid_plane, ransac_planes_batched
+from moransac_core.segmentation import Segmentation
+
+METHOD_NAMES = {'rgbd': 'mo-ransac', 'depth': 'mo-ransac-depth',
+                'fps-postprocess': 'fps-postprocess'}
+"""The method name (:mod:`moransac_core.methods`) of each variant."""
+
+STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
+"""Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
+
+_REASSIGN_NEIGHBOURS = 8
+"""Kept neighbours an unassigned point may take its cluster from."""
+
+
+# --- split -----------------------------------------------------------------------------------
+
+
+def split_parts(features: np.ndarray, num_parts: int, fit_points: int, n_init: int,
+                seed: int, rng: np.random.Generator) -> np.ndarray:
+    """
+    Divide points into parts by K-means on their features.
+
+    ``features`` (N, C) float, e.g. ``Cloud.features()``. K-means (``random_state=seed``) is
+    fitted on a random sample of at most ``fit_points`` rows drawn from ``rng``, then every
+    point joins its nearest centre. Returns (N,) int64 part labels in [0, num_parts); parts
+    may be empty when the points have fewer distinct values than ``num_parts``.
+    """
+    from sklearn.cluster import KMeans
+    from threadpoolctl import threadpool_limits
+
+    data = np.asarray(features, dtype=np.float32)
+    n = len(data)
+    parts = min(num_parts, n)
+    if parts <= 1:
+        return np.zeros(n, np.int64)
+    sample = data if n <= fit_points else data[np.sort(rng.choice(n, fit_points,
+                                                                  replace=False))]
+    kmeans = KMeans(n_clusters=parts, n_init=n_init, random_state=seed)
+    # One thread: on a small busy machine scikit-learn's OpenMP threads wait on each other
+    # (here 100 ms with two threads against 5 ms with one, for 8192 x 9 points).
+    with threadpool_limits(1, user_api='openmp'), warnings.catch_warnings():
+        warnings.simplefilter('ignore')  # "fewer distinct clusters than n_clusters"
+        kmeans.fit(sample)
+        return kmeans.predict(data).astype(np.int64)
+
+
+# --- network and eq. 1 -----------------------------------------------------------------------
+
+
+class _Network:
+    """A loaded DPC model and how to run it on one point set."""
+
+    def __init__(self, path: Path, config: MORansacConfig, name: str) -> None:
+        import torch
+
+        from moransac_core.model import CheckpointError, load_checkpoint
+
+        if not path.is_file():
+            raise MethodUnavailableError(
+                f'{name}: no DPC weights at {path} (not shipped yet: train a model and '
+                'save it there, or set weights_path); fps-postprocess needs none')
+        try:
+            self.model, self.dpc, _ = load_checkpoint(path, config.device)
+        except CheckpointError as error:
+            raise MethodUnavailableError(f'{name}: cannot use DPC weights: {error}') from error
+        if self.dpc.use_rgb != config.use_rgb:
+            raise ConfigError(
+                f'{name}: checkpoint {path} takes {self.dpc.in_channels}-D points, variant '
+                f'{config.variant!r} needs {9 if config.use_rgb else 6}-D')
+        self.device = torch.device(config.device)
+        self.bf16 = config.bf16
+        self.max_points = config.max_network_points
+        self.threads = config.torch_threads
+
+    def votes(self, features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """
+        Votes (n, 3) in network units of the rows of ``features`` (n, C), metres in.
+
+        Sampled down to ``max_network_points`` (the rest copy their nearest sample's vote)
+        or padded up to ``DPCConfig.min_points`` by repeating random rows.
+        """
+        import torch
+
+        from moransac_core.model import prepare_input
+
+        n = len(features)
+        index = np.arange(n)
+        if self.max_points is not None and n > self.max_points:
+            index = np.sort(rng.choice(n, self.max_points, replace=False))
+        m = len(index)
+        if m < self.dpc.min_points:
+            index = np.concatenate([index, index[rng.integers(0, m, self.dpc.min_points - m)]])
+        network_input, hierarchy = prepare_input(features[index], self.dpc)
+        threads = torch.get_num_threads()
+        if self.threads is not None:
+            torch.set_num_threads(self.threads)
+        try:
+            with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
+                                                        enabled=self.bf16):
+                out = self.model(network_input.to(self.device), hierarchy.to(self.device))
+        finally:
+            torch.set_num_threads(threads)
+        votes = out[0, :m].float().cpu().numpy().astype(np.float64)
+        if m == n:
+            return votes
+        _, nearest = cKDTree(features[index[:m], :3]).query(features[:, :3], k=1, workers=-1)
+        return votes[nearest]
+
+
+def _assign(xyz_m: np.ndarray, votes: np.ndarray | None, seeds: int,
+            unit_m: float) -> np.ndarray:
+    """Eq. 1 for one part: FPS seeds on ``xyz_m`` (n, 3), nearest voted seed; (n,) labels."""
+    from moransac_core.model import assign_clusters
+
+    centred = (xyz_m - xyz_m.mean(axis=0)) / unit_m
+    offsets = np.zeros_like(centred) if votes is None else votes
+    labels, _ = assign_clusters(centred, offsets, min(seeds, len(xyz_m)))
+    return labels
+
+
+# --- per-cluster RANSAC ----------------------------------------------------------------------
+
+
+def fit_cluster_planes(xyz: np.ndarray, labels: np.ndarray, num_clusters: int,
+                       threshold_m: float, iterations: int, max_points: int,
+                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """
+    RANSAC one plane per cluster, all clusters in one batch.
+
+    ``xyz`` (N, 3) metres, ``labels`` (N,) in [0, num_clusters). Hypotheses of cluster k are
+    scored on at most ``max_points`` random points of it. Returns planes (K, 4) (normals
+    facing the origin; :data:`INVALID_PLANE` for clusters of fewer than three points) and the
+    (N,) mask of points closer than ``threshold_m`` to their cluster's plane.
+    """
+    points = np.asarray(xyz, dtype=np.float64)
+    labels = np.asarray(labels, np.int64)
+    if num_clusters == 0:
+        return np.zeros((0, 4)), np.zeros(len(points), bool)
+    # Random order within each cluster: the first max_points of it form its scoring sample.
+    order = np.lexsort((rng.random(len(points)), labels))
+    sizes = np.bincount(labels, minlength=num_clusters)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    rank = np.arange(len(points)) - starts[labels[order]]
+    lengths = np.minimum(sizes, max_points)
+    keep = rank < max_points
+    batch = np.zeros((num_clusters, max(int(lengths.max()), 3), 3))
+    batch[labels[order][keep], rank[keep]] = points[order][keep]
+    planes, _ = ransac_planes_batched(batch, lengths, threshold_m, iterations, rng)
+    residual = np.abs(np.einsum('ni,ni->n', points, planes[labels, :3]) + planes[labels, 3])
+    return planes, residual < threshold_m
+
+
+# --- finish ----------------------------------------------------------------------------------
+
+
+def fit_planes_by_label(xyz: np.ndarray, labels: np.ndarray, count: int) -> np.ndarray:
+    """
+    Least-squares plane (count, 4) of the points of every label in [0, count).
+
+    ``labels`` (N,) int, negative entries ignored. The normal is the direction of least
+    variance (the last right singular vector of the centred points), facing the origin;
+    labels with fewer than three points or collinear points give :data:`INVALID_PLANE`.
+    """
+    points = np.asarray(xyz, dtype=np.float64)
+    inside = labels >= 0
+    planes = np.tile(INVALID_PLANE, (count, 1))
+    if count == 0 or not inside.any():
+        return planes
+    reference = points[inside].mean(axis=0)
+    centred = points[inside] - reference
+    label = labels[inside]
+    n = np.bincount(label, minlength=count).astype(np.float64)
+    total = np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1)
+    outer = np.stack([np.bincount(label, centred[:, i] * centred[:, j], count)
+                      for i in range(3) for j in range(3)], axis=1).reshape(count, 3, 3)
+    ok = n >= 3
+    mean = total[ok] / n[ok, None]
+    covariance = outer[ok] / n[ok, None, None] - np.einsum('ki,kj->kij', mean, mean)
+    values, vectors = np.linalg.eigh(covariance)
+    normal = vectors[:, :, 0]
+    fitted = orient_towards_origin(np.concatenate(
+        [normal, -np.einsum('ki,ki->k', normal, mean + reference)[:, None]], axis=1))
+    flat = values[:, 1] <= 1e-12 * np.maximum(values[:, 2], 1e-300)
+    fitted[flat] = INVALID_PLANE
+    planes[ok] = fitted
+    return planes
+
+
+def _reassign(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray, radius_m: float,
+              threshold_m: float) -> np.ndarray:
+    """Give unassigned points (-1) the label of a near kept neighbour whose plane fits."""
+    kept = np.flatnonzero(labels >= 0)
+    loose = np.flatnonzero(labels < 0)
+    if not len(kept) or not len(loose):
+        return labels
+    k = min(_REASSIGN_NEIGHBOURS, len(kept))
+    dist, near = cKDTree(xyz[kept]).query(xyz[loose], k=k, distance_upper_bound=radius_m,
+                                          workers=-1)
+    dist, near = dist.reshape(len(loose), k), near.reshape(len(loose), k)
+    found = np.isfinite(dist)
+    candidate = np.where(found, labels[kept[np.minimum(near, len(kept) - 1)]], 0)
+    plane = planes[candidate]  # (n, k, 4)
+    residual = np.abs(np.einsum('ni,nki->nk', xyz[loose], plane[..., :3]) + plane[..., 3])
+    fits = found & (residual < threshold_m)
+    first = np.argmax(fits, axis=1)
+    take = fits[np.arange(len(loose)), first]
+    out = labels.copy()
+    out[loose[take]] = candidate[take, first[take]]
+    return out
+
+
+def finish(xyz: np.ndarray, groups: np.ndarray, count: int, config: MORansacConfig) -> (
+        Segmentation):
+    """
+    Make the final labels from merged groups (N,) in [-1, count).
+
+    Drop small groups, reassign loose points, refit planes, number by size.
+
+    See the module docstring. Returns labels 1..M by decreasing size (0: unassigned) and
+    their least-squares planes.
+    """
+    points = np.asarray(xyz, dtype=np.float64)
+    labels = np.asarray(groups, np.int64).copy()
+    sizes = np.bincount(labels[labels >= 0], minlength=count)
+    labels[(labels >= 0) & (sizes[np.maximum(labels, 0)] < config.min_cluster_points)] = -1
+    planes = fit_planes_by_label(points, labels, count)
+    labels[(labels >= 0) & ~is_valid_plane(planes)[np.maximum(labels, 0)]] = -1
+    if config.reassign_outliers:
+        labels = _reassign(points, labels, planes, config.reassign_radius_m,
+                           config.ransac_threshold_m)
+        planes = fit_planes_by_label(points, labels, count)
+    sizes = np.bincount(labels[labels >= 0], minlength=count)
+    used = np.flatnonzero(sizes)
+    used = used[np.argsort(-sizes[used], kind='stable')]
+    lookup = np.zeros(count + 1, np.int32)
+    lookup[used] = np.arange(1, len(used) + 1, dtype=np.int32)
+    out = lookup[np.where(labels >= 0, labels, count)]
+    return Segmentation(out, planes[used].reshape(-1, 4))
+
+
+# --- the segmenter ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Clusters:
+    """Sub-plane clusters of a cloud: (N,) labels in [0, K) and the (K,) part of each."""
+
+    labels: np.ndarray
+    part: np.ndarray
+
+
+class MORansacSegmenter:
+    """
+    MO-RANSAC (or its ``fps-postprocess`` ablation) behind the PlaneSegmenter interface.
+
+    The DPC checkpoint is loaded once, here; ``segment`` is deterministic for a fixed config
+    and seed (every call draws from its own ``numpy.random.default_rng(seed)``, K-means uses
+    ``random_state=seed``). Raises :class:`~moransac_core.errors.MethodUnavailableError` with
+    a one-line message when the checkpoint is missing or unreadable, and
+    :class:`~moransac_core.errors.ConfigError` when it does not take the variant's input.
+
+    Attributes
+    ----------
+    name : Method name, see :data:`METHOD_NAMES`.
+    config : The configuration.
+    seed : Seed of every random choice.
+    last_stage_seconds : Wall time of each stage (:data:`STAGES`) of the last ``segment``.
+
+    """
+
+    def __init__(self, config: MORansacConfig | None = None, seed: int = 0) -> None:
+        self.config = config if config is not None else MORansacConfig()
+        if not isinstance(self.config, MORansacConfig):
+            raise ConfigError(f'config must be a MORansacConfig, got '
+                              f'{type(self.config).__name__}')
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f'seed must be a non-negative int, got {seed!r}')
+        self.seed = seed
+        self.name = METHOD_NAMES[self.config.variant]
+        # Import the heavy modules now rather than in the first segment() call.
+        import sklearn.cluster  # noqa: F401
+
+        import moransac_core.model  # noqa: F401
+
+        path = self.config.resolved_weights_path()
+        self._network = None if path is None else _Network(path, self.config, self.name)
+        self.last_stage_seconds: dict[str, float] = {}
+
+    @property
+    def unit_m(self) -> float:
+        """Metres per network unit (that of the checkpoint; 0.1 without one)."""
+        return self._network.dpc.coord_unit_m if self._network is not None else 0.1
+
+    def _clusters(self, cloud: Cloud, part: np.ndarray, rng: np.random.Generator,
+                  features: np.ndarray) -> _Clusters:
+        cfg = self.config
+        xyz = np.asarray(cloud.xyz, dtype=np.float64)
+        labels = np.zeros(len(xyz), np.int64)
+        cluster_part: list[np.ndarray] = []
+        whole = None
+        if self._network is not None and cfg.network_scope == 'cloud':
+            whole = self._network.votes(features, rng)
+        offset = 0
+        for value in range(int(part.max(initial=-1)) + 1):
+            index = np.flatnonzero(part == value)
+            if not len(index):
+                continue
+            if whole is not None:
+                votes = whole[index]
+            elif self._network is not None:
+                votes = self._network.votes(features[index], rng)
+            else:
+                votes = None
+            local = _assign(xyz[index], votes, cfg.seeds_per_part, self.unit_m)
+            count = int(local.max()) + 1
+            labels[index] = local + offset
+            cluster_part.append(np.full(count, value, np.int64))
+            offset += count
+        part_of = np.concatenate(cluster_part) if cluster_part else np.zeros(0, np.int64)
+        return _Clusters(labels, part_of)
+
+    def segment(self, cloud: Cloud) -> Segmentation:
+        """Return plane instances of ``cloud`` (labels 0 = unassigned, see the module doc)."""
+        cfg = self.config
+        stages = dict.fromkeys(STAGES, 0.0)
+        self.last_stage_seconds = stages
+        xyz = np.asarray(cloud.xyz, dtype=np.float64)
+        n = len(xyz)
+        if n < 3:
+            return Segmentation(np.zeros(n, np.int32), np.zeros((0, 4)))
+        rng = np.random.default_rng(self.seed)
+        clock = time.perf_counter()
+
+        def lap(stage: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            stages[stage] = now - clock
+            clock = now
+
+        features = cloud.features(cfg.use_rgb)
+        part = split_parts(features, cfg.num_parts, cfg.kmeans_fit_points, cfg.kmeans_n_init,
+                           self.seed, rng)
+        lap('split')
+        clusters = self._clusters(cloud, part, rng, features)
+        lap('network')
+        planes, inliers = fit_cluster_planes(
+            xyz, clusters.labels, len(clusters.part), cfg.ransac_threshold_m,
+            cfg.ransac_iterations, cfg.ransac_max_points, rng)
+        lap('ransac')
+        members = np.where(inliers, clusters.labels, -1)
+        merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=clusters.part)
+        groups = merged.relabel(members)
+        lap('merge')
+        segmentation = finish(xyz, groups, merged.num_groups, cfg)
+        lap('finish')
+        return segmentation

@@ -1,0 +1,590 @@
+"""
+The merge process of MO-RANSAC's post-processing (Algorithm 2 of the paper).
+
+Clusters come with a plane each (RANSAC on the cluster's own points) and their points ``X_k``
+without votes. A graph links every cluster to the ``U`` clusters with the nearest centroids.
+Two linked clusters ``a`` and ``b`` are merged when
+
+* (a) the minimum distance between a point of ``X_a`` and a point of ``X_b`` is below β, and
+* (b) ``max(m_a, m_b) > γ``, where ``m_a`` is the fraction of ``X_a`` closer than δ to the
+  plane of ``b`` (and ``m_b`` vice versa).
+
+Units
+-----
+Everything is in metres (camera frame). The paper gives β = 0.2, γ = 0.9 and δ = 0.005
+without units. δ = 0.005 only makes sense in metres (5 mm of a depth camera's noise; in the
+network's 0.1 m units it would be 0.5 mm), but β = 0.2 m would join coplanar surfaces up to
+20 cm apart (the tops of two boxes of one height standing side by side). The default here is
+β = 0.02 m, the paper's number in the network's units (0.1 m,
+:mod:`moransac_core.model.config`) and about four point spacings of a 32768-point tabletop
+cloud: sub-clusters of one surface touch, separate surfaces do not.
+``MergeConfig(max_gap_m=0.2)`` gives the paper's value read as metres.
+
+The graph, the order of merges and the two stages
+-------------------------------------------------
+Algorithm 2 leaves open how the graph is updated and in which order vertices are visited.
+Both implementations here do the following, so that they give the same partition:
+
+1. The graph is built once, on the input clusters: ``a`` and ``b`` are linked when either is
+   among the other's ``U`` nearest centroids (ties by lower id). A merge contracts the edge:
+   the merged cluster keeps the links of both. (Recomputing the kNN graph on the merged
+   centroids instead cuts a large merged cluster off: the centroid of half a table is far
+   from the sub-clusters along its rim.)
+2. A pass visits the live clusters in increasing id ``a``. It tests ``a``'s neighbours in
+   increasing distance between the current centroids (then id); at the first ``b`` that
+   passes, ``b`` is merged into ``a`` (``a`` keeps its id), the plane of ``a`` is refitted by
+   least squares to the merged points, and the neighbours of the new ``a`` are tested again.
+   ``a`` is done when none of its neighbours passes; passes repeat until one merges nothing.
+3. With ``cluster_part`` (the K-means part of each cluster, Sec. III-C), a first stage uses
+   only links within a part; the second then continues with all links, across parts.
+
+At the end no linked pair passes the test (for the links of the last stage).
+
+Cost
+----
+:func:`merge_clusters_naive` is Algorithm 2 literally: every test computes both fractions and
+the full ``|X_a| x |X_b|`` distance matrix, every refit is an SVD of all merged points, the
+graph comes from all centroid pairs, O(U K N^2) as the paper says. :func:`merge_clusters`
+gives the same partition with:
+
+* the cheap tests first: bounding-box gap (vectorised over a cluster's neighbours), then the
+  plane fractions, O(|X_a| + |X_b|), in chunks that stop once too many points are off;
+* the minimum distance only for pairs that pass them, and never on merged point sets: two
+  groups are closer than β iff two of their input clusters are, so input-cluster pairs are
+  tried in increasing bounding-box gap (those β apart skipped), each decided once and
+  cached, on the points inside both boxes grown by β, by brute force when few, else by a
+  kd-tree query capped at β (``query(k=1, distance_upper_bound=β)``: pruned at β, any hit
+  decides);
+* pair results and neighbour lists cached until a cluster involved changes;
+* planes and centroids from running sums (a merge adds them, O(1)); the graph as a K x K
+  matrix whose contraction is an OR of two rows.
+
+On a 32768-point tabletop frame with 3 x 64 clusters this takes about 70 ms on 2 cores.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from moransac_core.errors import ConfigError
+from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
+from moransac_core.ransac import INVALID_PLANE
+
+__all__ = [
+    'MergeConfig',
+    'MergeResult',
+    'merge_clusters',
+    'merge_clusters_naive',
+]
+
+_DEGENERATE_RATIO = 1e-12
+"""Point sets whose second-smallest covariance eigenvalue is below this fraction of the
+largest are collinear: their least-squares plane is :data:`INVALID_PLANE`."""
+
+_BRUTE_FORCE_PAIRS = 1 << 14
+"""Minimum distances over fewer point pairs than this are computed without a kd-tree."""
+
+_FRACTION_CHUNK = 2048
+"""Points per step of the early-exit plane-fraction test."""
+
+
+@dataclass(frozen=True)
+class MergeConfig:
+    """
+    Parameters of the merge (paper symbols in brackets; lengths in metres).
+
+    Attributes
+    ----------
+    graph_neighbours : [U] Each cluster is linked to the clusters with its U nearest
+        centroids (and to those that have it among theirs). The paper gives no value; with
+        8 the many small sub-clusters of the objects crowd the lists of the table's
+        sub-clusters and the table of the lab frames stays split in two, 16 joins it.
+    max_gap_m : [β] Merge only clusters whose closest points are nearer than this (see the
+        module docstring for the choice of 0.02 m).
+    plane_distance_m : [δ] A point lies on the other cluster's plane when it is closer than
+        this.
+    min_plane_fraction : [γ] Merge when more than this fraction of one cluster's points lies
+        on the other's plane (either way round).
+
+    """
+
+    graph_neighbours: int = 16
+    max_gap_m: float = 0.02
+    plane_distance_m: float = 0.005
+    min_plane_fraction: float = 0.9
+
+    def __post_init__(self) -> None:
+        value = self.graph_neighbours
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f'MergeConfig.graph_neighbours must be an int >= 1, got '
+                              f'{value!r}')
+        for name in ('max_gap_m', 'plane_distance_m', 'min_plane_fraction'):
+            value = getattr(self, name)
+            number = (isinstance(value, (int, float)) and not isinstance(value, bool)
+                      and math.isfinite(value) and value > 0)
+            if name == 'min_plane_fraction' and not (number and value < 1):
+                raise ConfigError(f'MergeConfig.{name} must be in (0, 1), got {value!r}')
+            if not number:
+                raise ConfigError(f'MergeConfig.{name} must be a finite number > 0, got '
+                                  f'{value!r}')
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    """
+    A partition of K clusters into G groups.
+
+    Attributes
+    ----------
+    group : (K,) int64, cluster ``k`` belongs to group ``group[k]``; groups are numbered
+        0..G-1 in the order of their smallest cluster id. Clusters without points are
+        groups of their own.
+    planes : (G, 4) float64 plane of each group: the input plane of a single cluster, the
+        least-squares plane of all its points for a merged group (normals face the origin;
+        :data:`INVALID_PLANE` for fewer than three or collinear points).
+    merges : Number of merges made (K - G).
+
+    """
+
+    group: np.ndarray
+    planes: np.ndarray
+    merges: int
+
+    @property
+    def num_groups(self) -> int:
+        """Number of groups G."""
+        return int(self.planes.shape[0])
+
+    def relabel(self, labels: np.ndarray) -> np.ndarray:
+        """Map cluster labels (N,) in [-1, K) to group labels (-1 stays -1)."""
+        labels = np.asarray(labels, np.int64)
+        return np.where(labels >= 0, self.group[np.maximum(labels, 0)], -1)
+
+
+# --- input checks and shared pieces ---------------------------------------------------------
+
+
+def _check(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
+           config: MergeConfig | None, cluster_part: np.ndarray | None) -> tuple[
+               np.ndarray, np.ndarray, np.ndarray, MergeConfig, np.ndarray]:
+    points = np.asarray(xyz, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f'xyz must have shape (N, 3), got {points.shape}')
+    if not np.isfinite(points).all():
+        raise ValueError('xyz contains NaN or infinite coordinates')
+    label = np.asarray(labels)
+    if label.shape != (len(points),) or not np.issubdtype(label.dtype, np.integer):
+        raise ValueError(f'labels must be ({len(points)},) integers, got {label.shape} '
+                         f'{label.dtype}')
+    plane = np.asarray(planes, dtype=np.float64)
+    if plane.ndim != 2 or plane.shape[1] != 4:
+        raise ValueError(f'planes must have shape (K, 4), got {plane.shape}')
+    label = label.astype(np.int64)
+    if len(label) and (label.min() < -1 or label.max() >= len(plane)):
+        raise ValueError(f'labels must lie in [-1, {len(plane)}) (-1: in no cluster)')
+    config = config if config is not None else MergeConfig()
+    if not isinstance(config, MergeConfig):
+        raise TypeError(f'config must be a MergeConfig, got {type(config).__name__}')
+    part = np.zeros(len(plane), np.int64) if cluster_part is None else np.asarray(cluster_part)
+    if part.shape != (len(plane),) or not np.issubdtype(part.dtype, np.integer):
+        raise ValueError(f'cluster_part must be ({len(plane)},) integers, got {part.shape} '
+                         f'{part.dtype}')
+    return points, label, plane, config, part.astype(np.int64)
+
+
+def _stages(part: np.ndarray, two_stage: bool) -> list[np.ndarray | None]:
+    """Link masks of the stages: same part only, then all (None); one stage without parts."""
+    return [part[:, None] == part[None, :], None] if two_stage else [None]
+
+
+def _canonical(parent: np.ndarray, planes: dict[int, np.ndarray],
+               input_planes: np.ndarray) -> MergeResult:
+    """Label groups by smallest member; merged roots carry their planes in ``planes``."""
+    count = len(parent)
+    root = np.arange(count)
+    for k in range(count):
+        r = k
+        while parent[r] != r:
+            r = parent[r]
+        root[k] = r
+    group = np.full(count, -1, np.int64)
+    reps: list[int] = []
+    for k in range(count):
+        if group[root[k]] < 0:
+            group[root[k]] = len(reps)
+            reps.append(int(root[k]))
+        group[k] = group[root[k]]
+    out = np.array([planes.get(r, input_planes[r]) for r in reps]).reshape(-1, 4)
+    return MergeResult(group, out, count - len(reps))
+
+
+def _plane_from_covariance(centroid: np.ndarray, covariance: np.ndarray,
+                           count: int) -> np.ndarray:
+    if count < 3:
+        return INVALID_PLANE.copy()
+    values, vectors = np.linalg.eigh(covariance)
+    if values[1] <= _DEGENERATE_RATIO * max(values[2], 1e-300):
+        return INVALID_PLANE.copy()
+    normal = vectors[:, 0]
+    return orient_towards_origin(np.append(normal, -normal @ centroid))
+
+
+def _fraction_on(points: np.ndarray, plane: np.ndarray, distance: float) -> float:
+    """Fraction of ``points`` (n, 3) closer than ``distance`` to ``plane`` (4,)."""
+    if not len(points) or not np.isfinite(plane[3]):
+        return 0.0
+    residual = np.abs(points @ plane[:3] + plane[3])
+    return float(np.count_nonzero(residual < distance)) / len(points)
+
+
+def _fraction_exceeds(points: np.ndarray, plane: np.ndarray, distance: float,
+                      fraction: float) -> bool:
+    """
+    Whether more than ``fraction`` of ``points`` lie closer than ``distance`` to ``plane``.
+
+    The same answer as ``_fraction_on(...) > fraction``, in chunks that stop as soon as too
+    many points are off the plane for the answer to be yes.
+    """
+    count = len(points)
+    if not count or not np.isfinite(plane[3]):
+        return False
+    allowed_off = (1.0 - fraction) * count  # yes iff off < allowed_off (up to rounding)
+    if count <= _FRACTION_CHUNK:
+        return _fraction_on(points, plane, distance) > fraction
+    off = 0
+    for start in range(0, count, _FRACTION_CHUNK):
+        chunk = points[start:start + _FRACTION_CHUNK]
+        off += int(np.count_nonzero(np.abs(chunk @ plane[:3] + plane[3]) >= distance))
+        if off > allowed_off + 1:
+            return False
+    return (count - off) / count > fraction
+
+
+def _run(alive: Callable[[int], bool], linked: Callable[[int], Iterable[int]],
+         passes: Callable[[int, int], bool], merge: Callable[[int, int], None],
+         count: int) -> None:
+    """One stage in the visiting order of the module docstring (both implementations)."""
+    merged = True
+    while merged:
+        merged = False
+        for a in range(count):
+            while alive(a):
+                partner = next((int(b) for b in linked(a) if passes(a, int(b))), None)
+                if partner is None:
+                    break
+                merge(a, partner)
+                merged = True
+
+
+# --- the fast merge --------------------------------------------------------------------------
+
+
+class _Groups:
+    """Live groups: points, running sums, bounding boxes, the contracted graph, test cache."""
+
+    def __init__(self, points: np.ndarray, labels: np.ndarray, planes: np.ndarray,
+                 config: MergeConfig) -> None:
+        count = len(planes)
+        inside = labels >= 0
+        self.reference = points[inside].mean(axis=0) if inside.any() else np.zeros(3)
+        order = np.flatnonzero(inside)[np.argsort(labels[inside], kind='stable')]
+        sizes = np.bincount(labels[inside], minlength=count)
+        bounds = np.concatenate([[0], np.cumsum(sizes)])
+        sorted_points = points[order]
+        self.points = [sorted_points[bounds[k]:bounds[k + 1]] for k in range(count)]
+        self.cluster_points = list(self.points)  # the input clusters', never changed
+        self.members = [np.array([k]) for k in range(count)]  # input clusters per group
+        self.count = sizes.astype(np.int64)
+        centred = sorted_points - self.reference
+        self.sum = np.zeros((count, 3))
+        self.outer = np.zeros((count, 3, 3))
+        self.low = np.zeros((count, 3))
+        self.high = np.zeros((count, 3))
+        nonempty = np.flatnonzero(sizes)
+        if len(nonempty):
+            starts = bounds[nonempty]
+            self.sum[nonempty] = np.add.reduceat(centred, starts, axis=0)
+            self.outer[nonempty] = np.add.reduceat(
+                np.einsum('ni,nj->nij', centred, centred), starts, axis=0)
+            self.low[nonempty] = np.minimum.reduceat(sorted_points, starts, axis=0)
+            self.high[nonempty] = np.maximum.reduceat(sorted_points, starts, axis=0)
+        self.cluster_low, self.cluster_high = self.low.copy(), self.high.copy()
+        self.touch = np.full((count, count), -1, np.int8)  # input pairs: -1 not yet known
+        self.planes = planes.copy()
+        self.alive = sizes > 0
+        self.centroid = np.zeros((count, 3))
+        self.centroid[nonempty] = (self.sum[nonempty] / sizes[nonempty, None]
+                                   + self.reference)
+        self.config = config
+        self.link = _knn_links(self.centroid, self.alive, config.graph_neighbours)
+        self.mask: np.ndarray | None = None  # links allowed in the current stage
+        self.version = np.zeros(count, np.int64)
+        self._cache: dict[tuple[int, int], tuple[int, int, bool]] = {}
+        self._linked: dict[int, np.ndarray] = {}  # neighbour lists, until a neighbour changes
+
+    def refit(self, a: int) -> np.ndarray:
+        mean = self.sum[a] / self.count[a]
+        covariance = self.outer[a] / self.count[a] - np.outer(mean, mean)
+        return _plane_from_covariance(mean + self.reference, covariance, int(self.count[a]))
+
+    def merge(self, a: int, b: int) -> None:
+        self.points[a] = np.concatenate([self.points[a], self.points[b]])
+        self.points[b] = self.points[b][:0]
+        self.members[a] = np.concatenate([self.members[a], self.members[b]])
+        for array in (self.count, self.sum, self.outer):
+            array[a] += array[b]
+        self.low[a] = np.minimum(self.low[a], self.low[b])
+        self.high[a] = np.maximum(self.high[a], self.high[b])
+        self.alive[b] = False
+        self.centroid[a] = self.sum[a] / self.count[a] + self.reference
+        self.planes[a] = self.refit(a)
+        self.version[a] += 1
+        row = self.link[a] | self.link[b]
+        row[[a, b]] = False
+        self.link[b] = False
+        self.link[:, b] = False
+        self.link[a] = row
+        self.link[:, a] = row
+        # The lists that held a or b, or now hold a, are stale (links, centroid, box).
+        for k in (a, b, *np.flatnonzero(row).tolist()):
+            self._linked.pop(k, None)
+
+    def linked(self, a: int) -> np.ndarray:
+        """Neighbours of live group ``a`` in this stage, nearest centroid first (then id)."""
+        near = self._linked.get(a)
+        if near is None:
+            near = self._linked[a] = self._neighbours(a)
+        return near
+
+    def clear_neighbour_lists(self) -> None:
+        """Forget every cached neighbour list (a new stage allows other links)."""
+        self._linked.clear()
+
+    def _neighbours(self, a: int) -> np.ndarray:
+        row = self.link[a] if self.mask is None else self.link[a] & self.mask[a]
+        near = np.flatnonzero(row)
+        if len(near) < 2:
+            return near
+        diff = self.centroid[near] - self.centroid[a]
+        dist = np.sqrt(np.einsum('ni,ni->n', diff, diff))
+        near = near[np.argsort(dist, kind='stable')]
+        # Pairs whose boxes are β apart cannot pass: drop them here, in one vectorised step
+        # (this does not change which neighbour passes first).
+        gap = np.maximum(0.0, np.maximum(self.low[near] - self.high[a],
+                                         self.low[a] - self.high[near]))
+        return near[np.einsum('ni,ni->n', gap, gap) < self.config.max_gap_m ** 2]
+
+    def passes(self, a: int, b: int) -> bool:
+        """Run the test of Algorithm 2 on groups ``a`` and ``b`` (cached until either changes)."""
+        key = (a, b) if a < b else (b, a)
+        versions = (int(self.version[key[0]]), int(self.version[key[1]]))
+        cached = self._cache.get(key)
+        if cached is not None and cached[:2] == versions:
+            return cached[2]
+        result = self._test(a, b)
+        self._cache[key] = (*versions, result)
+        return result
+
+    def _test(self, a: int, b: int) -> bool:
+        # The two conditions of Algorithm 2, cheapest first (the result is their AND).
+        config = self.config
+        first, second = (a, b) if self.count[a] <= self.count[b] else (b, a)
+        on_plane = (_fraction_exceeds(self.points[first], self.planes[second],
+                                      config.plane_distance_m, config.min_plane_fraction)
+                    or _fraction_exceeds(self.points[second], self.planes[first],
+                                         config.plane_distance_m, config.min_plane_fraction))
+        return on_plane and self._closer_than(a, b)
+
+    def _closer_than(self, a: int, b: int) -> bool:
+        """
+        Whether the closest points of groups ``a`` and ``b`` are nearer than β.
+
+        That holds iff it holds for some pair of their input clusters. Pairs are tried in
+        increasing bounding-box gap, skipping those at least β apart; the answer for a pair of
+        input clusters never changes, so it is computed once.
+        """
+        gap = self.config.max_gap_m
+        ma, mb = self.members[a], self.members[b]
+        box = np.maximum(0.0, np.maximum(self.cluster_low[ma, None] - self.cluster_high[None, mb],
+                                         self.cluster_low[None, mb] - self.cluster_high[ma, None]))
+        box_gap = np.einsum('abi,abi->ab', box, box)
+        rows, cols = np.nonzero(box_gap < gap * gap)
+        for flat in np.argsort(box_gap[rows, cols], kind='stable'):
+            i, j = int(ma[rows[flat]]), int(mb[cols[flat]])
+            if self.touch[i, j] < 0:
+                self.touch[i, j] = self.touch[j, i] = _closer_than(
+                    self.cluster_points[i], self.cluster_points[j], gap)
+            if self.touch[i, j]:
+                return True
+        return False
+
+
+def _knn_links(centroid: np.ndarray, alive: np.ndarray, neighbours: int) -> np.ndarray:
+    """Symmetric (K, K) link matrix: each live cluster to its U nearest live centroids."""
+    count = len(centroid)
+    link = np.zeros((count, count), bool)
+    rows = np.flatnonzero(alive)
+    k = min(neighbours, len(rows) - 1)
+    if k < 1:
+        return link
+    diff = centroid[rows, None, :] - centroid[None, rows, :]
+    dist = np.sqrt(np.einsum('abi,abi->ab', diff, diff))
+    np.fill_diagonal(dist, np.inf)
+    kth = np.partition(dist, k - 1, axis=1)[:, k - 1:k]
+    # The k nearest by (distance, id): all closer than the k-th distance, then the lowest
+    # ids among those exactly at it.
+    closer = dist < kth
+    tie = dist == kth
+    chosen = closer | (tie & (np.cumsum(tie, axis=1) <= k - closer.sum(axis=1, keepdims=True)))
+    link[np.ix_(rows, rows)] = chosen
+    return link | link.T
+
+
+def _closer_than(points_a: np.ndarray, points_b: np.ndarray, gap: float) -> bool:
+    """Whether some point of ``points_a`` is closer than ``gap`` to some point of ``points_b``."""
+    # Only points inside both bounding boxes grown by the gap can be that close.
+    low = np.maximum(points_a.min(axis=0), points_b.min(axis=0)) - gap
+    high = np.minimum(points_a.max(axis=0), points_b.max(axis=0)) + gap
+    if (low > high).any():
+        return False
+    near_a = points_a[((points_a >= low) & (points_a <= high)).all(axis=1)]
+    if not len(near_a):
+        return False
+    near_b = points_b[((points_b >= low) & (points_b <= high)).all(axis=1)]
+    if not len(near_b):
+        return False
+    small, large = (near_a, near_b) if len(near_a) <= len(near_b) else (near_b, near_a)
+    if len(small) * len(large) <= _BRUTE_FORCE_PAIRS:
+        diff = small[:, None, :] - large[None, :, :]
+        return bool((np.einsum('abi,abi->ab', diff, diff) < gap * gap).any())
+    dist, _ = cKDTree(small).query(large, k=1, distance_upper_bound=gap)
+    return bool(np.isfinite(dist).any())
+
+
+def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
+                   config: MergeConfig | None = None,
+                   cluster_part: np.ndarray | None = None) -> MergeResult:
+    """
+    Merge clusters that lie on one plane (Algorithm 2), fast.
+
+    Parameters
+    ----------
+    xyz : np.ndarray
+        (N, 3) points in metres (camera frame).
+    labels : np.ndarray
+        (N,) int cluster of each point in [0, K), or -1 for a point in no cluster; the
+        points of cluster k are its set ``X_k``.
+    planes : np.ndarray
+        (K, 4) plane of each cluster ``(nx, ny, nz, d)``, unit normal (RANSAC on the
+        cluster's points); :data:`INVALID_PLANE` rows are allowed (no point lies on them).
+    config : MergeConfig, optional
+        β, γ, δ and U; defaults to :class:`MergeConfig`.
+    cluster_part : np.ndarray, optional
+        (K,) int part of each cluster: merge within parts first, then across (the paper's
+        two stages); None: one stage over all clusters.
+
+    Returns
+    -------
+    MergeResult
+        The partition, the same as :func:`merge_clusters_naive`'s.
+
+    """
+    points, label, plane, config, part = _check(xyz, labels, planes, config, cluster_part)
+    count = len(plane)
+    groups = _Groups(points, label, plane, config)
+    parent = np.arange(count)
+    merged: dict[int, np.ndarray] = {}
+
+    def merge(a: int, b: int) -> None:
+        groups.merge(a, b)
+        parent[b] = a
+        merged[a] = groups.planes[a]
+
+    for mask in _stages(part, cluster_part is not None):
+        groups.mask = mask
+        groups.clear_neighbour_lists()
+        _run(lambda a: bool(groups.alive[a]), groups.linked, groups.passes, merge, count)
+    return _canonical(parent, merged, plane)
+
+
+# --- the literal twin ------------------------------------------------------------------------
+
+
+def _naive_refit(points: np.ndarray) -> np.ndarray:
+    if len(points) < 3:
+        return INVALID_PLANE.copy()
+    singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    if singular[1] ** 2 <= _DEGENERATE_RATIO * max(singular[0] ** 2, 1e-300):
+        return INVALID_PLANE.copy()
+    return fit_plane_svd(points)
+
+
+def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
+                         config: MergeConfig | None = None,
+                         cluster_part: np.ndarray | None = None) -> MergeResult:
+    """
+    Algorithm 2 literally, O(U K N^2): the brute-force twin of :func:`merge_clusters`.
+
+    Same arguments and result. Every pair test computes both plane fractions and the full
+    matrix of point distances; every merge refits the plane by SVD of all merged points; the
+    graph comes from the distances of all centroid pairs, in plain Python.
+    """
+    points, label, plane, config, part = _check(xyz, labels, planes, config, cluster_part)
+    count = len(plane)
+    members = {k: points[label == k] for k in range(count)}
+    eq = {k: plane[k].copy() for k in range(count)}
+    live = {k for k in range(count) if len(members[k])}
+
+    def centre(k: int) -> np.ndarray:
+        return members[k].mean(axis=0)
+
+    def nearest(k: int) -> list[int]:
+        others = sorted((float(np.linalg.norm(centre(k) - centre(j))), j)
+                        for j in live if j != k)
+        return [j for _, j in others[:config.graph_neighbours]]
+
+    edges = {k: set() for k in range(count)}
+    for k in live:
+        for j in nearest(k):
+            edges[k].add(j)
+            edges[j].add(k)
+    parent = np.arange(count)
+    merged: dict[int, np.ndarray] = {}
+    stage = {'within_parts': cluster_part is not None}
+
+    def linked(a: int) -> list[int]:
+        near = [b for b in edges[a] if not stage['within_parts'] or part[b] == part[a]]
+        return sorted(near, key=lambda b: (float(np.linalg.norm(centre(a) - centre(b))), b))
+
+    def passes(a: int, b: int) -> bool:
+        m_a = _fraction_on(members[a], eq[b], config.plane_distance_m)
+        m_b = _fraction_on(members[b], eq[a], config.plane_distance_m)
+        diff = members[a][:, None, :] - members[b][None, :, :]
+        min_d = float(np.sqrt((diff ** 2).sum(axis=2)).min())
+        return min_d < config.max_gap_m and max(m_a, m_b) > config.min_plane_fraction
+
+    def merge(a: int, b: int) -> None:
+        members[a] = np.concatenate([members[a], members[b]])
+        members[b] = members[b][:0]
+        live.discard(b)
+        eq[a] = _naive_refit(members[a])
+        for j in edges.pop(b):
+            edges[j].discard(b)
+            if j != a:
+                edges[j].add(a)
+                edges[a].add(j)
+        edges[b] = set()
+        edges[a].discard(a)
+        parent[b] = a
+        merged[a] = eq[a]
+
+    _run(lambda a: a in live, linked, passes, merge, count)
+    if stage['within_parts']:
+        stage['within_parts'] = False
+        _run(lambda a: a in live, linked, passes, merge, count)
+    return _canonical(parent, merged, plane)
