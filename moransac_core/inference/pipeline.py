@@ -105,8 +105,9 @@ class _Network:
 
         if not path.is_file():
             raise MethodUnavailableError(
-                f'{name}: no DPC weights at {path} (not shipped yet: train a model and '
-                'save it there, or set weights_path); fps-postprocess needs none')
+                f'{name}: no DPC weights at {path} (not shipped yet: train one with '
+                '`moransac train` and pass --weights, or save it there); '
+                'fps-postprocess needs none')
         try:
             self.model, self.dpc, _ = load_checkpoint(path, config.device)
         except CheckpointError as error:
