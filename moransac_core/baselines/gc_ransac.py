@@ -30,16 +30,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from moransac_core.baselines.config import GcRansacConfig
-from moransac_core.baselines.iterative import empty_segmentation, iterative_segment
+from moransac_core.baselines.iterative import IterativePlaneSegmenter
 from moransac_core.baselines.search import Candidate, hypothesis_search, scoring_subset
-from moransac_core.geometry.cloud import Cloud
 from moransac_core.ransac import (
     INVALID_PLANE,
     fit_planes_batched,
     is_valid_plane,
     plane_residuals,
 )
-from moransac_core.segmentation import Segmentation
 
 TRUNCATION_FACTOR = 1.5
 """τ = 1.5 ε, as in the reference implementation."""
@@ -120,7 +118,7 @@ def graph_cut_inliers(
     return np.asarray(graph.get_grid_segments(nodes), bool)
 
 
-class GcRansacSegmenter:
+class GcRansacSegmenter(IterativePlaneSegmenter):
     """Iterative multi-plane GC-RANSAC; ``segment`` is deterministic for a fixed seed."""
 
     name = 'gc-ransac'
@@ -128,15 +126,6 @@ class GcRansacSegmenter:
     def __init__(self, config: GcRansacConfig | None = None, seed: int = 0) -> None:
         self.config = config if config is not None else GcRansacConfig()
         self.seed = seed
-
-    def segment(self, cloud: Cloud) -> Segmentation:
-        """Return plane instances of ``cloud``."""
-        xyz = np.asarray(cloud.xyz, dtype=np.float64)
-        if len(xyz) < 3:
-            return empty_segmentation(len(xyz))
-        rng = np.random.default_rng(self.seed)
-        return iterative_segment(
-            xyz, lambda index, r: self.fit_plane(xyz[index], r), self.config.iterative, rng)
 
     def fit_plane(
         self, points: np.ndarray, rng: np.random.Generator,

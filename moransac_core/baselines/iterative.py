@@ -28,6 +28,7 @@ nothing.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -35,6 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from moransac_core.baselines.config import IterativeConfig
+from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd
 from moransac_core.segmentation import Segmentation
 
@@ -118,3 +120,31 @@ def iterative_segment(
     if not planes:
         return empty_segmentation(n)
     return Segmentation(labels, np.stack(planes))
+
+
+class IterativePlaneSegmenter:
+    """
+    Base of the segmenters that wrap one single-plane estimator in the iterative protocol.
+
+    Subclasses set ``name``, keep a config with an ``iterative`` field in ``self.config``, and
+    implement ``fit_plane(points, rng) -> (plane, inlier_mask)``.
+    """
+
+    name = ''
+    config: Any
+    seed: int
+
+    def segment(self, cloud: Cloud) -> Segmentation:
+        """Return plane instances of ``cloud``; deterministic for a fixed seed."""
+        xyz = np.asarray(cloud.xyz, dtype=np.float64)
+        if len(xyz) < 3:
+            return empty_segmentation(len(xyz))
+        rng = np.random.default_rng(self.seed)
+        return iterative_segment(
+            xyz, lambda index, r: self.fit_plane(xyz[index], r), self.config.iterative, rng)
+
+    def fit_plane(
+        self, points: np.ndarray, rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Fit one plane to (n, 3) points: the plane (4,) and the (n,) inlier mask."""
+        raise NotImplementedError

@@ -27,9 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from moransac_core.baselines.config import MagsacConfig
-from moransac_core.baselines.iterative import empty_segmentation, iterative_segment
+from moransac_core.baselines.iterative import IterativePlaneSegmenter
 from moransac_core.baselines.search import Candidate, hypothesis_search, scoring_subset
-from moransac_core.geometry.cloud import Cloud
 from moransac_core.ransac import (
     INVALID_PLANE,
     fit_planes_batched,
@@ -37,7 +36,6 @@ from moransac_core.ransac import (
     plane_residuals,
     required_iterations,
 )
-from moransac_core.segmentation import Segmentation
 
 _EPS = np.finfo(np.float64).eps
 
@@ -129,7 +127,7 @@ def marginalised_iterations(
                         for w in ratios]))
 
 
-class MagsacSegmenter:
+class MagsacSegmenter(IterativePlaneSegmenter):
     """Iterative multi-plane MAGSAC; ``segment`` is deterministic for a fixed seed."""
 
     name = 'magsac'
@@ -137,15 +135,6 @@ class MagsacSegmenter:
     def __init__(self, config: MagsacConfig | None = None, seed: int = 0) -> None:
         self.config = config if config is not None else MagsacConfig()
         self.seed = seed
-
-    def segment(self, cloud: Cloud) -> Segmentation:
-        """Return plane instances of ``cloud``."""
-        xyz = np.asarray(cloud.xyz, dtype=np.float64)
-        if len(xyz) < 3:
-            return empty_segmentation(len(xyz))
-        rng = np.random.default_rng(self.seed)
-        return iterative_segment(
-            xyz, lambda index, r: self.fit_plane(xyz[index], r), self.config.iterative, rng)
 
     def fit_plane(
         self, points: np.ndarray, rng: np.random.Generator,

@@ -30,16 +30,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from moransac_core.baselines.config import MagsacPlusPlusConfig
-from moransac_core.baselines.iterative import empty_segmentation, iterative_segment
+from moransac_core.baselines.iterative import IterativePlaneSegmenter
 from moransac_core.baselines.search import Candidate, hypothesis_search, scoring_subset
-from moransac_core.geometry.cloud import Cloud
 from moransac_core.ransac import (
     INVALID_PLANE,
     fit_planes_batched,
     is_valid_plane,
     plane_residuals,
 )
-from moransac_core.segmentation import Segmentation
 
 LOOKUP_SIZE = 4096
 """Entries of the look-up tables over ``x`` in ``[0, k² / 2]``."""
@@ -143,7 +141,7 @@ def sigma_consensus_plus_plus(
     return plane
 
 
-class MagsacPlusPlusSegmenter:
+class MagsacPlusPlusSegmenter(IterativePlaneSegmenter):
     """Iterative multi-plane MAGSAC++; ``segment`` is deterministic for a fixed seed."""
 
     name = 'magsac++'
@@ -154,15 +152,6 @@ class MagsacPlusPlusSegmenter:
         self.kernel = MagsacPlusPlusKernel.create(
             self.config.residual_dof, self.config.sigma_quantile,
             self.config.maximum_threshold_m)
-
-    def segment(self, cloud: Cloud) -> Segmentation:
-        """Return plane instances of ``cloud``."""
-        xyz = np.asarray(cloud.xyz, dtype=np.float64)
-        if len(xyz) < 3:
-            return empty_segmentation(len(xyz))
-        rng = np.random.default_rng(self.seed)
-        return iterative_segment(
-            xyz, lambda index, r: self.fit_plane(xyz[index], r), self.config.iterative, rng)
 
     def fit_plane(
         self, points: np.ndarray, rng: np.random.Generator,
