@@ -23,11 +23,13 @@ nearest neighbours, and a 128-d feature per input point.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields
 from itertools import pairwise
 from typing import Any
 
+from moransac_core.config_checks import fail as _fail
+from moransac_core.config_checks import is_int as _is_int
+from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
 
 ACTIVATIONS = ('relu', 'leaky_relu', 'tanh', 'gelu', 'identity')
@@ -36,20 +38,6 @@ ACTIVATIONS = ('relu', 'leaky_relu', 'tanh', 'gelu', 'identity')
 GROUPINGS = ('knn', 'ball')
 """``knn``: the S nearest points; ``ball``: the S nearest within a radius, padded with the
 nearest (the centroid itself), as PointNet++ pads its ball query with the first neighbour."""
-
-
-def _fail(owner: object, name: str, rule: str) -> None:
-    value = getattr(owner, name)
-    raise ConfigError(f'{type(owner).__name__}.{name} must be {rule}, got {value!r}')
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
 
 
 def _as_tuple(value: object, depth: int) -> object:

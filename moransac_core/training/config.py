@@ -24,11 +24,13 @@ validation seeds outside 900..999, so no run can train on what it is scored with
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from moransac_core.config_checks import fail as _fail
+from moransac_core.config_checks import is_int as _is_int
+from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
 from moransac_core.model.config import DPCConfig
 
@@ -48,20 +50,6 @@ Both ramp up linearly over ``warmup_steps`` first."""
 
 DEVICES = ('auto', 'cpu', 'cuda')
 """``auto``: CUDA when available, else CPU."""
-
-
-def _fail(owner: object, name: str, rule: str) -> None:
-    value = getattr(owner, name)
-    raise ConfigError(f'{type(owner).__name__}.{name} must be {rule}, got {value!r}')
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
 
 
 def _check_int(owner: object, name: str, low: int, high: int | None = None) -> None:
