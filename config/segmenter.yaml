@@ -1,9 +1,20 @@
-# Parameters of the segmenter node, keyed by node name. Values mirror the defaults of
-# moransac_core's config dataclasses (PipelineConfig); test_config_mirrors.py holds them equal.
+# Parameters of the segmenter node, keyed by node name. Values mirror the defaults the node
+# declares from moransac_core's config dataclasses (PipelineConfig, MergeConfig,
+# MORansacConfig); test_config_mirrors.py holds them equal. Topics are remapped, not set here.
 segmenter:
   ros__parameters:
     method: mo-ransac
+    model_path: ''
+    device: cpu
+    reliability: reliable
+    sync:
+      tolerance_s: 0.0
     pipeline:
       num_points: 32768
       normals_knn: 30
       seed: 0
+    merge:
+      graph_neighbours: 16
+      max_gap_m: 0.02
+      plane_distance_m: 0.005
+      min_plane_fraction: 0.9

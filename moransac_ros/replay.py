@@ -1,16 +1,134 @@
 """
-The `replay` node (`ros2 run moransac_ros replay`); a placeholder until the ROS issue.
+The ``replay`` node (``ros2 run moransac_ros replay --ros-args -p bag:=PATH``).
+
+Republishes the messages of a rosbag2 folder (sqlite3 or mcap) as recorded: raw CDR on each
+topic with its recorded type and QoS (reliable unless the recording says best-effort),
+spaced as recorded divided by ``rate``, optionally looping and publishing ``/clock``. Exits
+when done (status 0) unless looping; a missing or corrupt bag gives one error line and 1.
 """
 
-import sys
+from __future__ import annotations
 
-from moransac_ros._placeholder import not_implemented
+import importlib
+import sys
+import time
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from moransac_core.bag import BagError, BagReader, open_bag
+from moransac_core.errors import ConfigError
+from moransac_ros.params import ParamSpec, declare_parameters
+from moransac_ros.qos import output_qos, replay_qos
+from moransac_ros.runner import run_node
+
+ACK_TIMEOUT_S = 5.0
+
+
+def replay_specs() -> list[ParamSpec]:
+    """Every parameter of the node; ``config/replay.yaml`` mirrors the defaults."""
+    return [
+        ParamSpec('bag', '', 'rosbag2 folder to replay (sqlite3 or mcap).', read_only=True),
+        ParamSpec('rate', 1.0, 'Playback speed: recorded time between messages / rate.',
+                  1e-3, 1000.0, read_only=True),
+        ParamSpec('loop', False, 'Start again at the end instead of exiting.', read_only=True),
+        ParamSpec('delay', 1.0, 'Seconds to wait before the first message, for subscribers to '
+                  'be discovered.', 0.0, 3600.0, read_only=True),
+        ParamSpec('topics', [], 'Topics to replay; empty: all.', read_only=True),
+        ParamSpec('start_offset', 0.0, 'Skip the first seconds of the bag.', 0.0, 1e9,
+                  read_only=True),
+        ParamSpec('clock', False, 'Publish the recorded time on /clock before each message.',
+                  read_only=True),
+    ]
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of ``pkg/msg/Name``; ConfigError when it is not installed."""
+    package, _, name = msgtype.replace('/msg/', '/').partition('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f'message type {msgtype} is not installed') from exc
+
+
+class ReplayNode(Node):
+    """Publishers for the bag's topics; :meth:`play` runs the playback."""
+
+    def __init__(self) -> None:
+        super().__init__('replay')
+        self._values = declare_parameters(self, replay_specs())
+        if not self._values['bag']:
+            raise ConfigError('no bag given: pass --ros-args -p bag:=PATH')
+        self._reader: BagReader = open_bag(self._values['bag'])
+        wanted = self._values['topics'] or list(self._reader.topics)
+        missing = sorted(set(wanted) - set(self._reader.topics))
+        if missing:
+            raise ConfigError(f'{self._reader.path}: no topic {", ".join(missing)} in the bag')
+        self._outputs: dict[str, Any] = {}
+        for name in wanted:
+            topic = self._reader.topics[name]
+            try:
+                cls = message_class(topic.msgtype)
+            except ConfigError as exc:
+                self.get_logger().warning(f'not replaying {name}: {exc}')
+                continue
+            self._outputs[name] = self.create_publisher(
+                cls, name, replay_qos(topic.reliable, topic.transient_local))
+        if not self._outputs:
+            raise ConfigError(f'{self._reader.path}: nothing to replay')
+        self._clock = (self.create_publisher(Clock, '/clock', output_qos(depth=10))
+                       if self._values['clock'] else None)
+
+    def play(self) -> int:
+        """Publish the bag (again and again with ``loop``); return the exit status."""
+        time.sleep(self._values['delay'])
+        matched = sum(p.get_subscription_count() > 0 for p in self._outputs.values())
+        self.get_logger().info(f'replaying {self._reader.path}: {matched} of '
+                               f'{len(self._outputs)} topics have subscribers')
+        rate, offset_ns = self._values['rate'], round(self._values['start_offset'] * 1e9)
+        total = 0
+        try:
+            while rclpy.ok():
+                total += self._play_once(rate, offset_ns)
+                if not self._values['loop']:
+                    break
+        except BagError as exc:
+            self.get_logger().error(str(exc))
+            return 1
+        for publisher in self._outputs.values():
+            publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.get_logger().info(f'replayed {total} messages on {len(self._outputs)} topics '
+                               f'from {self._reader.path}')
+        return 0
+
+    def _play_once(self, rate: float, offset_ns: int) -> int:
+        start_wall, first_ns, count = time.monotonic(), None, 0
+        for message in self._reader.messages(self._outputs, offset_ns):
+            first_ns = message.timestamp_ns if first_ns is None else first_ns
+            wait = start_wall + (message.timestamp_ns - first_ns) * 1e-9 / rate - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            if not rclpy.ok():
+                break
+            if self._clock is not None:
+                sec, nanosec = divmod(message.timestamp_ns, 1_000_000_000)
+                self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            self._outputs[message.topic].publish(message.data)
+            count += 1
+        return count
+
+    def close(self) -> None:
+        """Close the bag."""
+        self._reader.close()
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of `ros2 run moransac_ros replay`."""
-    del argv
-    return not_implemented('replay')
+    """Entry point of ``ros2 run moransac_ros replay``."""
+    return run_node('replay', ReplayNode, ReplayNode.play, argv=argv)
 
 
 if __name__ == '__main__':

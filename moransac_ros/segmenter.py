@@ -1,16 +1,220 @@
 """
-The `segmenter` node (`ros2 run moransac_ros segmenter`); a placeholder until the ROS issue.
+The ``segmenter`` node (``ros2 run moransac_ros segmenter``): RGB-D in, plane clusters out.
+
+Subscribes (remappable) to colour, aligned depth and camera_info (:class:`RgbdTopics`'
+RealSense names), pairs colour and depth by stamp and hands the pair to a worker thread
+through a latest-frame slot: callbacks never block, a frame still waiting when the next
+one arrives is dropped and counted. The worker converts, calls
+:func:`moransac_core.pipeline.segment_frame` and publishes ``/moransac/clusters``
+(PointCloud2, every valid-depth pixel with its label) and ``/moransac/planes`` (MarkerArray).
 """
 
-import sys
+from __future__ import annotations
 
-from moransac_ros._placeholder import not_implemented
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from moransac_core.bag import RgbdTopics
+from moransac_core.errors import ConfigError, FrameError
+from moransac_core.geometry.cloud import backproject
+from moransac_core.grasp import summarize_clusters
+from moransac_core.io.frames import Frame
+from moransac_core.merge import MergeConfig
+from moransac_core.methods import METHODS
+from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.segmentation import PlaneSegmenter
+from moransac_ros.conversions import ConversionError, labelled_cloud, rgbd_frame, stamp_to_ns
+from moransac_ros.markers import plane_markers
+from moransac_ros.params import ParamSpec, dataclass_from_params, declare_parameters
+from moransac_ros.params import specs_from_dataclass as from_dataclass
+from moransac_ros.qos import RELIABILITY, input_qos, output_qos
+from moransac_ros.runner import run_node
+from moransac_ros.sync import LatestSlot, StampPairer
+
+CLUSTERS_TOPIC = '/moransac/clusters'
+PLANES_TOPIC = '/moransac/planes'
+LOG_PERIOD_S = 5.0
+
+
+def segmenter_specs() -> list[ParamSpec]:
+    """Every parameter of the node; ``config/segmenter.yaml`` mirrors the defaults."""
+    from moransac_core.inference.config import MORansacConfig
+
+    learned = MORansacConfig()
+    return [
+        ParamSpec('method', 'mo-ransac', 'Segmentation method.', choices=METHODS,
+                  read_only=True),
+        ParamSpec('model_path', '', 'DPC checkpoint of mo-ransac / mo-ransac-depth; empty: '
+                  'the weights shipped in moransac_core/weights.', read_only=True),
+        ParamSpec('device', learned.device, 'Torch device of the DPC network.',
+                  read_only=True),
+        ParamSpec('reliability', 'reliable', 'Reliability of the camera subscriptions '
+                  '(qos_overrides.<topic>.subscription.* take precedence).',
+                  choices=tuple(RELIABILITY), read_only=True),
+        ParamSpec('sync.tolerance_s', 0.0, 'Colour and depth pair when their stamps differ '
+                  'by at most this; 0: exact stamps.', 0.0, 1.0),
+        *from_dataclass('pipeline', PipelineConfig,
+                        {'num_points': (64, 1_000_000), 'normals_knn': (3, 200),
+                         'seed': (0, 2**31 - 1)}),
+        *from_dataclass('merge', MergeConfig,
+                        {'graph_neighbours': (1, 1000), 'max_gap_m': (0.0, 1.0),
+                         'plane_distance_m': (0.0, 0.1), 'min_plane_fraction': (0.0, 1.0)},
+                        read_only=True),
+    ]
+
+
+def build_segmenter(values: dict[str, Any]) -> PlaneSegmenter:
+    """
+    The segmenter the parameters name; MethodUnavailableError / ConfigError when it cannot
+    be built (unknown method, missing weights, bad merge thresholds).
+    """
+    from moransac_core.methods import make_segmenter
+
+    method, seed = values['method'], values['pipeline.seed']
+    merge = dataclass_from_params('merge', MergeConfig, values)
+    variants = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
+                'fps-postprocess': 'fps-postprocess'}
+    if method not in variants:
+        return make_segmenter(method, seed=seed)
+    from moransac_core.inference import MORansacConfig, MORansacSegmenter
+
+    config = MORansacConfig(variant=variants[method], merge=merge,
+                            weights_path=values['model_path'] or None,
+                            device=values['device'])
+    return MORansacSegmenter(config, seed=seed)
+
+
+class SegmenterNode(Node):
+    """Plane clusters of every paired colour/depth frame; see the module docstring."""
+
+    def __init__(self, topics: RgbdTopics | None = None) -> None:
+        super().__init__('segmenter')
+        topics = topics or RgbdTopics()
+        self._values = declare_parameters(self, segmenter_specs())
+        self._pipeline = dataclass_from_params('pipeline', PipelineConfig, self._values)
+        self._segmenter = build_segmenter(self._values)
+        self._warm_up()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        qos = input_qos(self._values['reliability'])
+        overrides = QoSOverridingOptions.with_default_policies()
+        self._pairer: StampPairer[Image, Image] = StampPairer(self._tolerance_ns())
+        self._slot: LatestSlot[tuple[Image, Image, CameraInfo | None]] = LatestSlot()
+        self._info: CameraInfo | None = None
+        self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0}
+        self.create_subscription(Image, topics.color, self._on_color, qos,
+                                 qos_overriding_options=overrides)
+        self.create_subscription(Image, topics.depth, self._on_depth, qos,
+                                 qos_overriding_options=overrides)
+        self.create_subscription(CameraInfo, topics.camera_info, self._on_info, qos,
+                                 qos_overriding_options=overrides)
+        self._clusters = self.create_publisher(PointCloud2, CLUSTERS_TOPIC, output_qos())
+        self._planes = self.create_publisher(MarkerArray, PLANES_TOPIC, output_qos())
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name='segmenter-worker',
+                                        daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f'segmenting {topics.color} + {topics.depth} with {self._values["method"]} '
+            f'({self._pipeline.num_points} points, {self._values["reliability"]})')
+
+    def _warm_up(self) -> None:
+        # The first segmentation pays one-off costs (Open3D's thread pools, torch kernels):
+        # pay them on a small flat frame now rather than on the first camera frame.
+        start = time.perf_counter()
+        K = np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 24.0], [0.0, 0.0, 1.0]])
+        flat = Frame(rgb=np.full((48, 64, 3), 128, np.uint8),
+                     depth_m=np.full((48, 64), 0.8, np.float32), K=K, name='warm-up')
+        segment_frame(flat, self._segmenter, self._pipeline)
+        self.get_logger().info(f'warmed up in {time.perf_counter() - start:.1f} s')
+
+    # --- callbacks: never block -----------------------------------------------------------
+
+    def _on_color(self, msg: Image) -> None:
+        self._offer(self._pairer.add_first(stamp_to_ns(msg.header.stamp), msg))
+
+    def _on_depth(self, msg: Image) -> None:
+        self._offer(self._pairer.add_second(stamp_to_ns(msg.header.stamp), msg))
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self._info = msg
+
+    def _offer(self, pair: tuple[Image, Image] | None) -> None:
+        if pair is not None:
+            self._counts['paired'] += 1
+            self._slot.put((*pair, self._info))
+
+    def _tolerance_ns(self) -> int:
+        return round(self._values['sync.tolerance_s'] * 1e9)
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        values = dict(self._values, **{p.name: p.value for p in parameters})
+        try:
+            pipeline = dataclass_from_params('pipeline', PipelineConfig, values)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._values, self._pipeline = values, pipeline
+        self._pairer.tolerance_ns = self._tolerance_ns()
+        return SetParametersResult(successful=True)
+
+    # --- worker ---------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            item = self._slot.take(timeout_s=0.2)
+            if item is not None:
+                self._process(*item)
+
+    def _process(self, color: Image, depth: Image, info: CameraInfo | None) -> None:
+        stamp = color.header.stamp
+        try:
+            frame = rgbd_frame(color, depth, info, f'frame {stamp.sec}.{stamp.nanosec:09d}')
+        except (ConversionError, FrameError) as exc:
+            self._counts['malformed'] += 1
+            self.get_logger().warning(f'skipping frame {stamp.sec}.{stamp.nanosec:09d}: {exc}',
+                                      throttle_duration_sec=LOG_PERIOD_S)
+            return
+        start = time.perf_counter()
+        result = segment_frame(frame, self._segmenter, self._pipeline)
+        valid = np.flatnonzero(frame.depth_m.reshape(-1) > 0)
+        xyz = backproject(frame.depth_m, frame.K, valid)
+        labels = result.labels.reshape(-1)[valid]
+        header = color.header
+        self._clusters.publish(labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid], labels,
+                                              header))
+        self._planes.publish(plane_markers(summarize_clusters(xyz, labels), header))
+        self._counts['segmented'] += 1
+        self.get_logger().info(
+            f'{result.planes.shape[0]} planes in {(time.perf_counter() - start) * 1e3:.0f} ms',
+            throttle_duration_sec=LOG_PERIOD_S)
+
+    def summary(self) -> str:
+        """One line of frame counts."""
+        c = self._counts
+        return (f'{c["paired"]} frames paired, {c["segmented"]} segmented, '
+                f'{self._slot.dropped} stale dropped, {c["malformed"]} malformed skipped, '
+                f'{self._pairer.unpaired} images unpaired')
+
+    def close(self) -> None:
+        """Stop the worker after the frame it is on."""
+        self._stop.set()
+        self._slot.close()
+        self._worker.join(timeout=30.0)
+        self.get_logger().info(self.summary())
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of `ros2 run moransac_ros segmenter`."""
-    del argv
-    return not_implemented('segmenter')
+    """Entry point of ``ros2 run moransac_ros segmenter``."""
+    return run_node('segmenter', SegmenterNode, argv=argv)
 
 
 if __name__ == '__main__':

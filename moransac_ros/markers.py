@@ -1,0 +1,70 @@
+"""RViz markers of plane clusters and grasp poses (visualization_msgs)."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from moransac_core.grasp import ClusterSet, GraspTarget, rotation_to_quaternion
+from moransac_core.visualize import label_colors
+
+__all__ = ['NORMAL_LENGTH_M', 'grasp_marker', 'plane_markers', 'pose_msg']
+
+NORMAL_LENGTH_M = 0.05
+PLANE_THICKNESS_M = 0.002
+
+
+def _point(xyz: np.ndarray) -> Point:
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def pose_msg(position: np.ndarray, rotation: np.ndarray) -> Pose:
+    """A Pose at ``position`` (3,) with orientation ``rotation`` (3, 3)."""
+    x, y, z, w = rotation_to_quaternion(rotation)
+    return Pose(position=_point(position),
+                orientation=Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))
+
+
+def _colour(rgb: np.ndarray, alpha: float) -> ColorRGBA:
+    r, g, b = (np.asarray(rgb, np.float64) / 255.0).tolist()
+    return ColorRGBA(r=r, g=g, b=b, a=alpha)
+
+
+def plane_markers(clusters: ClusterSet, header: Header) -> MarkerArray:
+    """
+    DELETEALL, then per cluster a plane patch, its normal arrow and its id as text.
+
+    Namespaces ``plane``, ``normal`` and ``id``, marker id = cluster label; colours are
+    those of :func:`moransac_core.visualize.label_colors`, as in the overlays.
+    """
+    table = label_colors(int(clusters.labels.max(initial=0)))
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    for i, label in enumerate(clusters.labels.tolist()):
+        centre, normal = clusters.centroids[i], clusters.normals[i]
+        colour = table[label]
+        length, width = np.maximum(clusters.extents[i], 1e-3)
+        markers.append(Marker(
+            header=header, ns='plane', id=label, type=Marker.CUBE, action=Marker.ADD,
+            pose=pose_msg(centre, clusters.rotations[i]),
+            scale=Vector3(x=float(length), y=float(width), z=PLANE_THICKNESS_M),
+            color=_colour(colour, 0.6)))
+        markers.append(Marker(
+            header=header, ns='normal', id=label, type=Marker.ARROW, action=Marker.ADD,
+            points=[_point(centre), _point(centre + NORMAL_LENGTH_M * normal)],
+            scale=Vector3(x=0.004, y=0.008, z=0.01), color=_colour(colour, 1.0)))
+        markers.append(Marker(
+            header=header, ns='id', id=label, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD,
+            pose=pose_msg(centre + 1.2 * NORMAL_LENGTH_M * normal, np.eye(3)),
+            scale=Vector3(z=0.03), color=_colour(colour, 1.0), text=str(label)))
+    return MarkerArray(markers=markers)
+
+
+def grasp_marker(target: GraspTarget, header: Header, length_m: float = 0.1) -> Marker:
+    """An arrow along the approach direction, ending at the suction point."""
+    tip = target.position
+    return Marker(header=header, ns='grasp', id=0, type=Marker.ARROW, action=Marker.ADD,
+                  points=[_point(tip - length_m * target.approach), _point(tip)],
+                  scale=Vector3(x=0.01, y=0.02, z=0.02),
+                  color=ColorRGBA(r=1.0, g=0.1, b=0.6, a=1.0))

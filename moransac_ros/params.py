@@ -1,0 +1,140 @@
+"""
+ROS parameters declared from the core config dataclasses.
+
+A :class:`ParamSpec` is one parameter: its dotted name, default, description and range.
+:func:`specs_from_dataclass` derives a group (``pipeline.num_points``, ...) from a frozen
+dataclass: defaults from its fields, descriptions from its ``Attributes`` docstring section,
+so neither is written twice. The dataclass stays the authority on validity: ranges here are
+what ``ros2 param describe`` shows; :func:`dataclass_from_params` builds the dataclass and
+its ``__post_init__`` rejects what is out of range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+__all__ = [
+    'ParamSpec',
+    'attribute_docs',
+    'dataclass_from_params',
+    'declare_parameters',
+    'descriptor',
+    'specs_from_dataclass',
+]
+
+T = TypeVar('T')
+INT_MAX = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One ROS parameter.
+
+    Attributes
+    ----------
+    name : dotted parameter name, e.g. ``pipeline.num_points``.
+    default : bool, int, float, str or list of str (``[]``: a string array); fixes the
+        parameter's type.
+    description : one line for ``ros2 param describe``.
+    low, high : inclusive range of an int or float parameter (None: unbounded).
+    choices : allowed values of a str parameter (listed in the description).
+    read_only : the value is read once at startup.
+
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+
+def attribute_docs(cls: type) -> dict[str, str]:
+    """Return ``{field: description}`` from the NumPy-style ``Attributes`` section of ``cls``."""
+    doc = cls.__doc__ or ''
+    section = re.split(r'\n\s*Attributes\s*\n\s*-+\s*\n', doc, maxsplit=1)
+    docs: dict[str, str] = {}
+    if len(section) < 2:
+        return docs
+    current = None
+    for line in section[1].splitlines():
+        match = re.match(r'\s*(\w+) : (.*)', line)
+        if match:
+            current = match.group(1)
+            docs[current] = match.group(2).strip()
+        elif current and line.strip():
+            docs[current] += ' ' + line.strip()
+        elif not line.strip() and current:
+            current = None
+    return docs
+
+
+def specs_from_dataclass(
+    prefix: str,
+    cls: type,
+    ranges: Mapping[str, tuple[float | None, float | None]] | None = None,
+    read_only: bool = False,
+) -> list[ParamSpec]:
+    """One :class:`ParamSpec` per field of the dataclass ``cls``, named ``prefix.field``."""
+    defaults = cls()
+    docs = attribute_docs(cls)
+    specs = []
+    for field in dataclasses.fields(cls):
+        low, high = (ranges or {}).get(field.name, (None, None))
+        specs.append(ParamSpec(f'{prefix}.{field.name}', getattr(defaults, field.name),
+                               docs.get(field.name, field.name), low, high,
+                               read_only=read_only))
+    return specs
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor of ``spec`` (description, range, read-only flag)."""
+    text = spec.description
+    if spec.choices:
+        text += f' One of: {", ".join(spec.choices)}.'
+    if spec.read_only:
+        text += ' (Read at startup.)'
+    result = ParameterDescriptor(description=text, read_only=spec.read_only)
+    if isinstance(spec.default, bool):
+        return result
+    if isinstance(spec.default, int):
+        result.integer_range = [IntegerRange(
+            from_value=int(spec.low if spec.low is not None else -INT_MAX),
+            to_value=int(spec.high if spec.high is not None else INT_MAX), step=1)]
+    elif isinstance(spec.default, float):
+        result.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low if spec.low is not None else -1e300),
+            to_value=float(spec.high if spec.high is not None else 1e300), step=0.0)]
+    return result
+
+
+def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node``; return ``{name: value}`` after overrides."""
+    values = {}
+    for spec in specs:
+        if spec.default == []:  # an empty list has no type: declare it as a string array
+            parameter = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
+                                               descriptor(spec))
+            values[spec.name] = list(parameter.value or [])
+        else:
+            parameter = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            values[spec.name] = parameter.value
+    return values
+
+
+def dataclass_from_params(prefix: str, cls: type[T], values: Mapping[str, Any]) -> T:
+    """Build ``cls`` from the ``prefix.*`` entries of ``values`` (ConfigError when invalid)."""
+    kwargs = {field.name: values[f'{prefix}.{field.name}'] for field in dataclasses.fields(cls)
+              if f'{prefix}.{field.name}' in values}
+    return cls(**kwargs)
