@@ -85,12 +85,19 @@ def specs_from_dataclass(
     cls: type,
     ranges: Mapping[str, tuple[float | None, float | None]] | None = None,
     read_only: bool = False,
+    fields: Iterable[str] | None = None,
 ) -> list[ParamSpec]:
-    """One :class:`ParamSpec` per field of the dataclass ``cls``, named ``prefix.field``."""
+    """
+    One :class:`ParamSpec` per field of the dataclass ``cls`` (or per name in ``fields``),
+    named ``prefix.field``.
+    """
     defaults = cls()
     docs = attribute_docs(cls)
     specs = []
+    names = None if fields is None else set(fields)
     for field in dataclasses.fields(cls):
+        if names is not None and field.name not in names:
+            continue
         low, high = (ranges or {}).get(field.name, (None, None))
         specs.append(ParamSpec(f'{prefix}.{field.name}', getattr(defaults, field.name),
                                docs.get(field.name, field.name), low, high,

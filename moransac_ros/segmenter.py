@@ -44,6 +44,9 @@ from moransac_ros.sync import LatestSlot, StampPairer
 CLUSTERS_TOPIC = '/moransac/clusters'
 PLANES_TOPIC = '/moransac/planes'
 LOG_PERIOD_S = 5.0
+MERGE_RANGES = {'graph_neighbours': (1, 1000), 'max_gap_m': (0.0, 1.0),
+                'plane_distance_m': (0.0, 0.1), 'min_plane_fraction': (0.0, 1.0)}
+"""The merge thresholds the node exposes (MergeConfig's others keep their defaults)."""
 
 
 def segmenter_specs() -> list[ParamSpec]:
@@ -66,10 +69,8 @@ def segmenter_specs() -> list[ParamSpec]:
         *from_dataclass('pipeline', PipelineConfig,
                         {'num_points': (64, 1_000_000), 'normals_knn': (3, 200),
                          'seed': (0, 2**31 - 1)}),
-        *from_dataclass('merge', MergeConfig,
-                        {'graph_neighbours': (1, 1000), 'max_gap_m': (0.0, 1.0),
-                         'plane_distance_m': (0.0, 0.1), 'min_plane_fraction': (0.0, 1.0)},
-                        read_only=True),
+        *from_dataclass('merge', MergeConfig, MERGE_RANGES, read_only=True,
+                        fields=MERGE_RANGES),
     ]
 
 

@@ -1,22 +1,66 @@
-"""The YAML files in config/ mirror the defaults of the core config dataclasses."""
+"""The YAML files in config/ mirror the defaults the nodes declare from the core dataclasses."""
+
+from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
+import pytest
 import yaml
 
+from moransac_core.grasp import GraspTargetConfig
+from moransac_core.merge import MergeConfig
+from moransac_core.methods import METHODS
 from moransac_core.pipeline import PipelineConfig
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
-def test_segmenter_yaml_mirrors_pipeline_defaults() -> None:
-    config = yaml.safe_load((CONFIG / 'segmenter.yaml').read_text())
-    params = config['segmenter']['ros__parameters']
-    defaults = PipelineConfig()
-    assert params['pipeline'] == {
-        'num_points': defaults.num_points, 'normals_knn': defaults.normals_knn,
-        'seed': defaults.seed,
-    }
-    from moransac_core.methods import METHODS
+def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        flat.update(_flatten(value, f'{name}.') if isinstance(value, dict) else {name: value})
+    return flat
 
+
+def _node_params(node: str) -> dict[str, Any]:
+    config = yaml.safe_load((CONFIG / f'{node}.yaml').read_text())
+    assert list(config) == [node], 'a node file is keyed by its node name only'
+    return _flatten(config[node]['ros__parameters'])
+
+
+def _specs(node: str):
+    from moransac_ros.grasp_planner import grasp_planner_specs
+    from moransac_ros.replay import replay_specs
+    from moransac_ros.segmenter import segmenter_specs
+
+    return {'segmenter': segmenter_specs, 'grasp_planner': grasp_planner_specs,
+            'replay': replay_specs}[node]()
+
+
+@pytest.mark.parametrize('node', ['segmenter', 'grasp_planner', 'replay'])
+def test_node_yaml_mirrors_declared_defaults(node: str) -> None:
+    params = _node_params(node)
+    declared = {spec.name: spec.default for spec in _specs(node)}
+    # Left out on purpose: the bag comes from the command line, an empty list has no type.
+    omitted = {'bag', 'topics'} if node == 'replay' else set()
+    assert set(params) == set(declared) - omitted
+    for name, value in params.items():
+        assert value == declared[name] and type(value) is type(declared[name]), name
+
+
+def test_segmenter_yaml_mirrors_core_dataclasses() -> None:
+    params = _node_params('segmenter')
+    pipeline, merge = PipelineConfig(), MergeConfig()
+    assert {k: params[f'pipeline.{k}'] for k in ('num_points', 'normals_knn', 'seed')} == {
+        'num_points': pipeline.num_points, 'normals_knn': pipeline.normals_knn,
+        'seed': pipeline.seed}
+    assert params['merge.max_gap_m'] == merge.max_gap_m
+    assert params['merge.min_plane_fraction'] == merge.min_plane_fraction
     assert params['method'] in METHODS
+
+
+def test_grasp_planner_yaml_mirrors_target_config() -> None:
+    params = _node_params('grasp_planner')
+    assert params['target.min_cluster_points'] == GraspTargetConfig().min_cluster_points

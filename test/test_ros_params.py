@@ -1,0 +1,57 @@
+"""Parameter specs: derived from the core dataclasses, ranges consistent with their checks."""
+
+from __future__ import annotations
+
+import pytest
+
+from moransac_core.errors import ConfigError
+from moransac_core.merge import MergeConfig
+from moransac_core.pipeline import PipelineConfig
+from moransac_ros.params import (
+    attribute_docs,
+    dataclass_from_params,
+    descriptor,
+    specs_from_dataclass,
+)
+from moransac_ros.segmenter import segmenter_specs
+
+
+def test_descriptions_come_from_the_dataclass_docstrings() -> None:
+    docs = attribute_docs(MergeConfig)
+    assert set(docs) >= {'graph_neighbours', 'max_gap_m', 'plane_distance_m',
+                         'min_plane_fraction'}
+    assert docs['max_gap_m'].startswith('[β] Merge only clusters')
+    specs = {s.name: s for s in specs_from_dataclass('merge', MergeConfig,
+                                                     fields=['max_gap_m'])}
+    assert list(specs) == ['merge.max_gap_m']
+    assert specs['merge.max_gap_m'].default == MergeConfig().max_gap_m
+    assert specs['merge.max_gap_m'].description == docs['max_gap_m']
+
+
+def test_every_segmenter_parameter_is_described_with_a_range() -> None:
+    for spec in segmenter_specs():
+        assert spec.description and spec.description != spec.name.split('.')[-1], spec.name
+        if isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool):
+            assert spec.low is not None and spec.high is not None, spec.name
+            assert spec.low <= spec.default <= spec.high, spec.name
+
+
+def test_descriptor_carries_range_choices_and_read_only() -> None:
+    specs = {s.name: s for s in segmenter_specs()}
+    num_points = descriptor(specs['pipeline.num_points'])
+    assert (num_points.integer_range[0].from_value, num_points.integer_range[0].to_value) == (
+        64, 1_000_000)
+    method = descriptor(specs['method'])
+    assert method.read_only and 'o3d-patches' in method.description
+    assert descriptor(specs['sync.tolerance_s']).floating_point_range[0].to_value == 1.0
+
+
+@pytest.mark.parametrize('name,edge,outside', [
+    ('num_points', 64, 63), ('num_points', 1_000_000, 1_000_001),
+    ('normals_knn', 3, 2), ('normals_knn', 200, 201),
+])
+def test_pipeline_ranges_match_the_dataclass(name: str, edge: int, outside: int) -> None:
+    values = {f'pipeline.{name}': edge}
+    assert getattr(dataclass_from_params('pipeline', PipelineConfig, values), name) == edge
+    with pytest.raises(ConfigError):
+        dataclass_from_params('pipeline', PipelineConfig, {f'pipeline.{name}': outside})
