@@ -56,14 +56,27 @@ def test_node_executables_where_ros2_run_looks(prefix: Path) -> None:
     assert set(_executables(prefix)) == set(NODES)
 
 
+# Arguments that make each node stop at startup with one error line: proves the executable
+# runs the node module with the prefix's Python (the DDS tests run them for real).
+STARTUP_FAILURES = {
+    'segmenter': (['-p', 'method:=no-such-method'], "unknown method 'no-such-method'"),
+    'grasp_planner': (['-p', 'target.max_tilt_deg:=120.0'], 'target.max_tilt_deg'),
+    'replay': ([], 'no bag given'),
+}
+
+
 @pytest.mark.parametrize('node', NODES)
 def test_node_executables_run_with_prefix_python(prefix: Path, node: str) -> None:
     env = dict(os.environ, PYTHONPATH=str(_site_packages(prefix)),
-               PATH=f'{Path(sys.executable).parent}:{os.environ["PATH"]}')
-    done = subprocess.run([str(_executables(prefix)[node])], env=env, capture_output=True,
-                          text=True, timeout=60, cwd=prefix)
-    assert done.returncode == 2
-    assert f'moransac_ros {node}: not implemented yet' in done.stderr
+               PATH=f'{Path(sys.executable).parent}:{os.environ["PATH"]}',
+               ROS_DOMAIN_ID=str(10 + os.getpid() % 90))
+    args, message = STARTUP_FAILURES[node]
+    done = subprocess.run([str(_executables(prefix)[node]), '--ros-args', *args], env=env,
+                          capture_output=True, text=True, timeout=120, cwd=prefix)
+    assert done.returncode == 1, done.stderr
+    errors = [line for line in done.stderr.splitlines() if '[ERROR]' in line]
+    assert len(errors) == 1 and f'[{node}]: cannot start' in errors[0], done.stderr
+    assert message in errors[0]
     assert 'Traceback' not in done.stderr
 
 
