@@ -169,6 +169,10 @@ class Probe:
             self._executor.spin_once(timeout_sec=0.05)
         return done()
 
+    def spin_once(self, timeout_s: float) -> None:
+        """Handle at most one message, waiting up to ``timeout_s``."""
+        self._executor.spin_once(timeout_sec=timeout_s)
+
     def spin_for(self, seconds: float) -> None:
         """Receive for ``seconds``."""
         self.spin_until(lambda: False, seconds)

@@ -1,0 +1,201 @@
+"""
+``make demo``'s ROS half: the lab frames as a RealSense-like bag, replayed through the
+segmenter and grasp_planner over DDS; overlays, grasp poses and a summary come out.
+
+    python -m moransac_ros.demo --out out/demo/ros [--method NAME] [--bag DIR]
+
+The bag (``<out>/lab_tabletop_bag``, sqlite3, about 14 MB) is written from
+``data/lab_tabletop`` when it is missing: per frame camera_info, colour ``rgb8`` and aligned
+depth ``16UC1`` on the RealSense topics, one frame every ``--period`` seconds. The method is
+the first of ``moransac demo``'s preference that can run here (``mo-ransac`` once its
+weights ship, else ``o3d-patches``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from moransac_core.bag import RgbdTopics, write_rgbd_bag
+from moransac_core.commands import DEMO_FRAMES, DEMO_METHOD_PREFERENCE
+from moransac_core.errors import FrameError, MethodUnavailableError
+from moransac_core.grasp import summarize_clusters
+from moransac_core.io.frames import Frame
+from moransac_core.visualize import overlay, save_png, side_by_side
+from moransac_ros.conversions import pointcloud2_to_array, stamp_to_ns
+from moransac_ros.harness import NodeProcess, Probe
+
+START_NS = 1_700_000_000_000_000_000
+DISCOVERY_S = 3.5
+IMAGE_DEPTH_OVERRIDES = {
+    f'qos_overrides.{topic}.subscription.depth': 5
+    for topic in (RgbdTopics().color, RgbdTopics().depth)}
+"""The segmenter's image subscriptions keep 5, not 1: with the node busy on a loaded machine,
+Fast DDS here now and then loses a fragmented 640x480 sample into a depth-1 reliable reader
+(1-2 of 9 frames in three runs; none of 9 with depth 5). The latest-frame slot still drops
+stale frames, so latency does not grow."""
+
+
+def lab_frames(folder: Path) -> list[tuple[str, Frame]]:
+    """The readable frames of ``folder`` (the lab layout), by name."""
+    from moransac_core.io.datasets import iter_frames
+
+    frames = []
+    for name, frame in iter_frames(folder):
+        if isinstance(frame, FrameError):
+            print(frame, file=sys.stderr)
+            continue
+        frames.append((Path(name).name.split('-')[0], frame))
+    return frames
+
+
+def pick_method(preference: tuple[str, ...] = DEMO_METHOD_PREFERENCE) -> str:
+    """The first method of ``preference`` that can run in this build."""
+    from moransac_core.methods import make_segmenter
+
+    for name in preference[:-1]:
+        try:
+            make_segmenter(name)
+        except MethodUnavailableError:
+            continue
+        return name
+    return preference[-1]
+
+
+def _draw_target(image: np.ndarray, u: float, v: float, radius: int = 7) -> None:
+    """Magenta ring with a white centre at pixel (u, v)."""
+    rows, cols = np.ogrid[:image.shape[0], :image.shape[1]]
+    distance = np.hypot(cols - u, rows - v)
+    image[(distance >= radius - 2) & (distance <= radius)] = (255, 0, 200)
+    image[distance <= 1.5] = 255
+
+
+def write_outputs(out: Path, method: str, frames: list[tuple[str, Frame]],
+                  received: dict, period_s: float, segmenter_log: str) -> dict:
+    """Overlay PNGs, ``grasp_poses.json`` and ``summary.md`` / ``summary.json``."""
+    by_stamp = {START_NS + round(i * period_s * 1e9): item for i, item in enumerate(frames)}
+    poses = {stamp_to_ns(r.msg.header.stamp): r.msg.pose for r in
+             received['/moransac/grasp_pose']}
+    rows = []
+    for record in received['/moransac/clusters']:
+        stamp = stamp_to_ns(record.msg.header.stamp)
+        name, frame = by_stamp[stamp]
+        points = pointcloud2_to_array(record.msg)
+        valid = np.flatnonzero(np.round(frame.depth_m.reshape(-1) * 1000) > 0)
+        labels = np.zeros(frame.depth_m.size, np.int32)
+        labels[valid] = points['label']
+        labels = labels.reshape(frame.shape)
+        xyz = np.stack([points['x'], points['y'], points['z']], axis=1)
+        clusters = summarize_clusters(xyz, points['label'])
+        picture = overlay(frame.rgb, labels)
+        pose = poses.get(stamp)
+        grasp = None
+        if pose is not None:
+            p, q = pose.position, pose.orientation
+            grasp = {'position_m': [p.x, p.y, p.z], 'orientation_xyzw': [q.x, q.y, q.z, q.w]}
+            u = frame.K[0, 0] * p.x / p.z + frame.K[0, 2]
+            v = frame.K[1, 1] * p.y / p.z + frame.K[1, 2]
+            _draw_target(picture, u, v)
+        path = save_png(out / f'{name}.png', side_by_side([frame.rgb, picture]))
+        rows.append({'frame': name, 'stamp_ns': stamp, 'planes': len(clusters),
+                     'coverage': round(float((points['label'] > 0).mean()), 3),
+                     'median_rms_mm': round(float(np.median(clusters.rms) * 1e3), 2)
+                     if len(clusters) else None,
+                     'grasp': grasp, 'overlay': path.name})
+    match = re.search(r'(\d+) frames paired, (\d+) segmented, (\d+) stale dropped, '
+                      r'(\d+) malformed skipped', segmenter_log)
+    counts = dict(zip(('paired', 'segmented', 'dropped', 'malformed'),
+                      map(int, match.groups()), strict=True)) if match else {}
+    summary = {'method': method, 'frames_in_bag': len(frames), 'clouds': len(rows),
+               'grasp_poses': len(poses), 'segmenter': counts, 'frames': rows}
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1))
+    (out / 'grasp_poses.json').write_text(json.dumps(
+        {row['frame']: row['grasp'] for row in rows}, indent=1))
+    lines = [f'# moransac ROS demo: {method}, {len(frames)} lab frames replayed over DDS', '',
+             f'{len(rows)} cluster clouds and {len(poses)} grasp poses came back; segmenter: '
+             f'{counts}.', '',
+             '| frame | planes | coverage | median plane RMS (mm) | grasp (x, y, z) m | overlay |',
+             '|---|---:|---:|---:|---|---|']
+    for row in rows:
+        grasp = ('(' + ', '.join(f'{c:.3f}' for c in row['grasp']['position_m']) + ')'
+                 if row['grasp'] else 'none')
+        lines.append(f'| {row["frame"]} | {row["planes"]} | {row["coverage"]:.2f} | '
+                     f'{row["median_rms_mm"]} | {grasp} | ![{row["frame"]}]({row["overlay"]}) |')
+    (out / 'summary.md').write_text('\n'.join(lines) + '\n')
+    return summary
+
+
+def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
+             period_s: float, domain_id: int) -> int:
+    """Write the bag if needed, run the three nodes, write the outputs; exit status."""
+    out.mkdir(parents=True, exist_ok=True)
+    frames = lab_frames(frames_dir)
+    if not frames:
+        print(f'moransac_ros demo: no frame could be read from {frames_dir}', file=sys.stderr)
+        return 1
+    bag = bag or out / 'lab_tabletop_bag'
+    if not bag.exists():
+        write_rgbd_bag(bag, [frame for _, frame in frames], period_s=period_s,
+                       start_ns=START_NS)
+        print(f'wrote {bag} ({len(frames)} frames)')
+    method = method or pick_method()
+    topics = {'/moransac/clusters': PointCloud2, '/moransac/planes': MarkerArray,
+              '/moransac/grasp_pose': PoseStamped}
+    logs = out / 'logs'
+    with Probe(topics, domain_id) as probe:
+        segmenter = NodeProcess('segmenter', domain_id, log_dir=logs,
+                                params={'method': method, **IMAGE_DEPTH_OVERRIDES})
+        planner = NodeProcess('grasp_planner', domain_id, log_dir=logs)
+        try:
+            deadline = time.monotonic() + 120
+            while 'warmed up' not in segmenter.log:
+                if not segmenter.alive() or time.monotonic() > deadline:
+                    print(segmenter.log, file=sys.stderr)
+                    return 1
+                probe.spin_for(0.2)
+            replay = NodeProcess('replay', domain_id, params={'bag': bag, 'delay': DISCOVERY_S},
+                                 log_dir=logs)
+            while replay.alive():
+                probe.spin_for(0.2)
+            if replay.stop() != 0:
+                print(replay.log, file=sys.stderr)
+                return 1
+            probe.spin_until(lambda: len(probe.received['/moransac/grasp_pose'])
+                             >= len(frames), 30)
+            probe.spin_for(1.0)
+        finally:
+            segmenter.stop()
+            planner.stop()
+    summary = write_outputs(out, method, frames, probe.received, period_s, segmenter.log)
+    print(f'ROS demo: {summary["clouds"]} of {len(frames)} frames segmented by {method} over '
+          f'DDS, {summary["grasp_poses"]} grasp poses; see {out / "summary.md"}')
+    return 0 if summary['clouds'] == len(frames) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m moransac_ros.demo``."""
+    parser = argparse.ArgumentParser(prog='python -m moransac_ros.demo',
+                                     description=__doc__.split('\n\n')[0])
+    parser.add_argument('--out', type=Path, default=Path('out/demo/ros'))
+    parser.add_argument('--frames', type=Path, default=DEMO_FRAMES)
+    parser.add_argument('--bag', type=Path, help='bag to replay (written when missing)')
+    parser.add_argument('--method', help='segmentation method (default: the best available)')
+    parser.add_argument('--period', type=float, default=2.0,
+                        help='seconds between frames in a new bag (default 2)')
+    args = parser.parse_args(argv)
+    domain = int(os.environ.get('ROS_DOMAIN_ID', 10 + os.getpid() % 90))
+    return run_demo(args.out, args.frames, args.bag, args.method, args.period, domain)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
