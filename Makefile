@@ -45,8 +45,12 @@ install: $(STAMP)
 # tcmalloc speeds up batched CPU tensor work; used when present.
 PRELOAD = $(if $(wildcard $(TCMALLOC)),LD_PRELOAD=$(TCMALLOC))
 
+# The lab frames through the core library, then as a RealSense-like bag replayed over DDS
+# through the segmenter and grasp_planner nodes (overlays, grasp poses, summary in ros/).
 demo: install
 	$(PRELOAD) $(VENV)/bin/moransac demo --out $(DEMO_OUT)
+	AMENT_PREFIX_PATH=$(abspath $(VENV)) ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 90 + 10 ))} \
+	  $(PRELOAD) $(PY) -m moransac_ros.demo --out $(DEMO_OUT)/ros
 
 test: install
 	$(VENV)/bin/ruff check .
