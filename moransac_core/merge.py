@@ -37,6 +37,15 @@ Both implementations here do the following, so that they give the same partition
    ``a`` is done when none of its neighbours passes; passes repeat until one merges nothing.
 3. With ``cluster_part`` (the K-means part of each cluster, Sec. III-C), a first stage uses
    only links within a part; the second then continues with all links, across parts.
+4. Relinking (``MergeConfig.relink_rounds`` = r >= 1): the across-parts stage works on the
+   groups the first stage made, so it starts by linking every two live groups whose
+   bounding boxes are closer than β (every pair that can pass the distance test); then up
+   to r - 1 more rounds follow, each relinking and running a stage with all links, while a
+   round merges something (without parts: the single stage on the input graph, then up to
+   r such rounds). Links are only ever added. Without it, pieces of one table that clutter
+   cuts apart stay apart: neither their sub-clusters nor the merged pieces are among each
+   other's U nearest centroids, the objects' many small clusters between them are. r = 0
+   builds the graph once.
 
 At the end no linked pair passes the test (for the links of the last stage).
 
@@ -110,6 +119,9 @@ class MergeConfig:
         this.
     min_plane_fraction : [γ] Merge when more than this fraction of one cluster's points lies
         on the other's plane (either way round).
+    relink_rounds : Rounds that start by linking all live groups whose bounding boxes are
+        closer than β (with parts, the across-parts stage is the first of them); 0: the
+        kNN graph of the input clusters only. See the module docstring.
 
     """
 
@@ -117,12 +129,14 @@ class MergeConfig:
     max_gap_m: float = 0.02
     plane_distance_m: float = 0.005
     min_plane_fraction: float = 0.9
+    relink_rounds: int = 3
 
     def __post_init__(self) -> None:
-        value = self.graph_neighbours
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f'MergeConfig.graph_neighbours must be an int >= 1, got '
-                              f'{value!r}')
+        for name, low in (('graph_neighbours', 1), ('relink_rounds', 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f'MergeConfig.{name} must be an int >= {low}, got '
+                                  f'{value!r}')
         for name in ('max_gap_m', 'plane_distance_m', 'min_plane_fraction'):
             value = getattr(self, name)
             number = (isinstance(value, (int, float)) and not isinstance(value, bool)
@@ -197,11 +211,6 @@ def _check(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
     return points, label, plane, config, part.astype(np.int64)
 
 
-def _stages(part: np.ndarray, two_stage: bool) -> list[np.ndarray | None]:
-    """Link masks of the stages: same part only, then all (None); one stage without parts."""
-    return [part[:, None] == part[None, :], None] if two_stage else [None]
-
-
 def _canonical(parent: np.ndarray, planes: dict[int, np.ndarray],
                input_planes: np.ndarray) -> MergeResult:
     """Label groups by smallest member; merged roots carry their planes in ``planes``."""
@@ -267,9 +276,13 @@ def _fraction_exceeds(points: np.ndarray, plane: np.ndarray, distance: float,
 
 def _run(alive: Callable[[int], bool], linked: Callable[[int], Iterable[int]],
          passes: Callable[[int, int], bool], merge: Callable[[int, int], None],
-         count: int) -> None:
-    """One stage in the visiting order of the module docstring (both implementations)."""
-    merged = True
+         count: int) -> bool:
+    """
+    One stage in the visiting order of the module docstring (both implementations).
+
+    Returns whether it merged anything.
+    """
+    merged, any_merge = True, False
     while merged:
         merged = False
         for a in range(count):
@@ -278,7 +291,27 @@ def _run(alive: Callable[[int], bool], linked: Callable[[int], Iterable[int]],
                 if partner is None:
                     break
                 merge(a, partner)
-                merged = True
+                merged = any_merge = True
+    return any_merge
+
+
+def _schedule(part: np.ndarray, two_stage: bool,
+              config: MergeConfig) -> list[tuple[np.ndarray | None, bool]]:
+    """
+    The stages as (link mask or None for all links, relink first), in order.
+
+    After the stage of parts (if any), stages with all links; each of those starts with a
+    relink while rounds remain. A stage that starts with a relink and merges nothing ends
+    the schedule (the caller checks).
+    """
+    stages: list[tuple[np.ndarray | None, bool]] = []
+    if two_stage:
+        stages.append((part[:, None] == part[None, :], False))
+        stages += [(None, True)] * config.relink_rounds or [(None, False)]
+    else:
+        stages.append((None, False))
+        stages += [(None, True)] * config.relink_rounds
+    return stages
 
 
 # --- the fast merge --------------------------------------------------------------------------
@@ -360,6 +393,10 @@ class _Groups:
         if near is None:
             near = self._linked[a] = self._neighbours(a)
         return near
+
+    def relink(self) -> None:
+        """Link every two live groups whose bounding boxes are closer than β."""
+        self.link |= _box_links(self.low, self.high, self.alive, self.config.max_gap_m)
 
     def clear_neighbour_lists(self) -> None:
         """Forget every cached neighbour list (a new stage allows other links)."""
@@ -445,6 +482,14 @@ def _knn_links(centroid: np.ndarray, alive: np.ndarray, neighbours: int) -> np.n
     return link | link.T
 
 
+def _box_links(low: np.ndarray, high: np.ndarray, alive: np.ndarray, gap: float) -> np.ndarray:
+    """Symmetric (K, K) links of live groups whose boxes (K, 3) are closer than ``gap``."""
+    box = np.maximum(0.0, np.maximum(low[:, None] - high[None], low[None] - high[:, None]))
+    link = (np.einsum('abi,abi->ab', box, box) < gap * gap) & alive[:, None] & alive[None]
+    np.fill_diagonal(link, False)
+    return link
+
+
 def _closer_than(points_a: np.ndarray, points_b: np.ndarray, gap: float) -> bool:
     """Whether some point of ``points_a`` is closer than ``gap`` to some point of ``points_b``."""
     # Only points inside both bounding boxes grown by the gap can be that close.
@@ -505,10 +550,15 @@ def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
         parent[b] = a
         merged[a] = groups.planes[a]
 
-    for mask in _stages(part, cluster_part is not None):
+    for mask, relink in _schedule(part, cluster_part is not None, config):
+        if relink:
+            groups.relink()
         groups.mask = mask
         groups.clear_neighbour_lists()
-        _run(lambda a: bool(groups.alive[a]), groups.linked, groups.passes, merge, count)
+        changed = _run(lambda a: bool(groups.alive[a]), groups.linked, groups.passes, merge,
+                       count)
+        if relink and not changed:
+            break
     return _canonical(parent, merged, plane)
 
 
@@ -548,17 +598,27 @@ def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray
                         for j in live if j != k)
         return [j for _, j in others[:config.graph_neighbours]]
 
-    edges = {k: set() for k in range(count)}
+    edges: dict[int, set[int]] = {k: set() for k in range(count)}
+
     for k in live:
         for j in nearest(k):
             edges[k].add(j)
             edges[j].add(k)
+
+    def relink() -> None:
+        for k in live:
+            for j in live:
+                gap = np.maximum(0.0, np.maximum(members[k].min(axis=0) - members[j].max(axis=0),
+                                                 members[j].min(axis=0) - members[k].max(axis=0)))
+                if k != j and float(np.linalg.norm(gap)) < config.max_gap_m:
+                    edges[k].add(j)
     parent = np.arange(count)
     merged: dict[int, np.ndarray] = {}
-    stage = {'within_parts': cluster_part is not None}
+    stage: dict[str, np.ndarray | None] = {'mask': None}
 
     def linked(a: int) -> list[int]:
-        near = [b for b in edges[a] if not stage['within_parts'] or part[b] == part[a]]
+        mask = stage['mask']
+        near = [b for b in edges[a] if mask is None or mask[a, b]]
         return sorted(near, key=lambda b: (float(np.linalg.norm(centre(a) - centre(b))), b))
 
     def passes(a: int, b: int) -> bool:
@@ -583,8 +643,10 @@ def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray
         parent[b] = a
         merged[a] = eq[a]
 
-    _run(lambda a: a in live, linked, passes, merge, count)
-    if stage['within_parts']:
-        stage['within_parts'] = False
-        _run(lambda a: a in live, linked, passes, merge, count)
+    for mask, again in _schedule(part, cluster_part is not None, config):
+        if again:
+            relink()
+        stage['mask'] = mask
+        if not _run(lambda a: a in live, linked, passes, merge, count) and again:
+            break
     return _canonical(parent, merged, plane)

@@ -175,6 +175,24 @@ def test_box_faces_stay_apart_and_table_halves_join_across_parts() -> None:
     np.testing.assert_array_equal(result.group, [0, 0, 1, 2])
 
 
+def test_relinking_joins_table_pieces_that_clutter_cuts_apart() -> None:
+    # Two pieces of one table 15 cm apart, three sub-clusters each, with a box top between
+    # them in twelve small sub-clusters: each table sub-cluster's 3 nearest centroids are its
+    # own piece's and the box's, never the other piece's.
+    rng = np.random.default_rng(6)
+    left = [patch(rng, (-0.3 + 0.067 * k, 0.0, 1.0), (0.067, 0.2), 200) for k in range(3)]
+    right = [patch(rng, (0.05 + 0.067 * k, 0.0, 1.0), (0.067, 0.2), 200) for k in range(3)]
+    box = [patch(rng, (-0.1 + 0.025 * i, 0.05 + 0.05 * j, 0.95), (0.025, 0.05), 40)
+           for i in range(6) for j in range(2)]
+    xyz, labels, planes = clusters(*left, *right, *box)
+    for relink_rounds, table_groups in ((0, 2), (1, 1), (3, 1)):
+        config = MergeConfig(graph_neighbours=3, max_gap_m=0.2, relink_rounds=relink_rounds)
+        for merge in (merge_clusters, merge_clusters_naive):
+            group = merge(xyz, labels, planes, config).group
+            assert len(set(group[:6])) == table_groups, (merge.__name__, relink_rounds)
+            assert set(group[:6]).isdisjoint(group[6:])  # the box top stays its own
+
+
 def test_clusters_without_points_or_plane_are_harmless() -> None:
     rng = np.random.default_rng(5)
     a, b = patch(rng, (0, 0, 1), (0.05, 0.05)), patch(rng, (0.05, 0, 1), (0.05, 0.05))
@@ -191,6 +209,7 @@ def test_clusters_without_points_or_plane_are_harmless() -> None:
 @pytest.mark.parametrize(('changes', 'field'), [
     ({'graph_neighbours': 0}, 'graph_neighbours'),
     ({'graph_neighbours': True}, 'graph_neighbours'),
+    ({'relink_rounds': -1}, 'relink_rounds'),
     ({'max_gap_m': 0.0}, 'max_gap_m'),
     ({'plane_distance_m': float('inf')}, 'plane_distance_m'),
     ({'min_plane_fraction': 1.0}, 'min_plane_fraction'),

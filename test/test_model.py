@@ -84,6 +84,7 @@ def test_default_config_is_valid_and_round_trips() -> None:
     ({'vote_hidden': 0}, 'vote_hidden'),
     ({'vote_activation': 'swish'}, 'vote_activation'),
     ({'bn_momentum': 1.5}, 'bn_momentum'),
+    ({'vote_init_scale': 0.0}, 'vote_init_scale'),
 ])
 def test_config_rejects_bad_values(changes: dict[str, object], field: str) -> None:
     with pytest.raises(ConfigError, match=field):
@@ -106,6 +107,17 @@ def test_output_shapes_for_2048_points() -> None:
     assert votes.shape == (2, 2048, 3)
     assert point_features.shape == (2, 2048, 128)
     assert torch.isfinite(votes).all()
+
+
+def test_untrained_votes_start_small_so_clusters_start_as_plain_fps() -> None:
+    features, hierarchy = batch(SMALL, (2048,), seed=2)
+    spreads = {}
+    for scale in (0.01, 1.0):
+        model = model_for(dataclasses.replace(SMALL, vote_init_scale=scale)).train()
+        with torch.no_grad():
+            votes = model(features, hierarchy)[0]
+        spreads[scale] = float(votes.std(dim=0).max())
+    assert spreads[0.01] < 0.02 < 0.5 < spreads[1.0]  # units; points are ~0.1 units apart
 
 
 def test_depth_only_config_takes_6_channels() -> None:

@@ -9,14 +9,14 @@
 # needs no labels), append a source such as
 #     - {kind: frames, path: data/lab_tabletop, repeat: 10}
 # but then planarity/coverage checks on those frames are no longer held out.
-max_steps: 300
+max_steps: 1200
 seed: 0
-threads: 2
+threads: 1
 device: cpu
-autocast_bf16: false
+autocast_bf16: true
 progress: true
 log_every_steps: 1
-checkpoint_every_steps: 50
+checkpoint_every_steps: 100
 keep_checkpoints: false
 model: {}          # the default DPCConfig (what inference builds from the checkpoint)
 data:
@@ -46,14 +46,14 @@ loss:
   ransac_refine: true
   seed_gradient: true
 optim:
-  lr: 1.0e-3
+  lr: 3.0e-3
   weight_decay: 1.0e-5
   lr_schedule: cosine
-  warmup_steps: 20
+  warmup_steps: 50
   min_lr_fraction: 0.05
   grad_clip_norm: 0.0
 validation:
-  every_steps: 100
+  every_steps: 300
   seed_start: 900
-  num_frames: 10
+  num_frames: 5
   k: 64

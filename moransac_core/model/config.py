@@ -76,6 +76,11 @@ class DPCConfig:
     vote_output_activation : Non-linearity after the second (3-wide) voting layer, which is
         then followed by BatchNorm1d, as the paper orders them.
     bn_momentum : Momentum of every BatchNorm's running statistics (PyTorch convention).
+    vote_init_scale : Initial weight (gamma) of the votes' BatchNorm: the initial votes have
+        about this spread (network units) around a common offset, so an untrained network
+        starts from the clusters of plain FPS (eq. 1 with near-zero votes) instead of from
+        random votes about one unit (0.1 m) wide, which scramble the clusters; training then
+        grows the votes where they make clusters purer. 1.0: PyTorch's default.
 
     """
 
@@ -93,6 +98,7 @@ class DPCConfig:
     vote_activation: str = 'relu'
     vote_output_activation: str = 'relu'
     bn_momentum: float = 0.1
+    vote_init_scale: float = 0.01
 
     def __post_init__(self) -> None:
         for name, depth in (('sa_centroids', 1), ('sa_neighbours', 1), ('sa_radius_units', 1),
@@ -116,6 +122,8 @@ class DPCConfig:
                 _fail(self, name, f'one of {ACTIVATIONS}')
         if not (_is_number(self.bn_momentum) and 0 < self.bn_momentum <= 1):
             _fail(self, 'bn_momentum', 'a number in (0, 1]')
+        if not (_is_number(self.vote_init_scale) and self.vote_init_scale > 0):
+            _fail(self, 'vote_init_scale', 'a number > 0')
 
     def _check_levels(self) -> None:
         levels = self.sa_centroids

@@ -16,6 +16,7 @@ Ambiguities, and what is done here:
   leaves their relative geometry, and so eq. 1, unchanged.
 * Whether the first layer has its own BatchNorm (VoteNet's voting module has) is not said; it
   has none here, as the text mentions a single BatchNorm.
+* The BatchNorm's weight starts at ``DPCConfig.vote_init_scale`` (0.01), not 1: see there.
 * The BatchNorm normalises each of the 3 vote channels over all points of the batch, so in
   eval mode it applies the running statistics: votes are an affine function of the last
   activations and do not depend on the other clouds in the batch.
@@ -50,6 +51,7 @@ class VotingLayers(nn.Module):
         self.fc2 = nn.Linear(config.vote_hidden, 3)
         self.act2 = make_activation(config.vote_output_activation)
         self.norm = nn.BatchNorm1d(3, momentum=config.bn_momentum)
+        nn.init.constant_(self.norm.weight, config.vote_init_scale)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """Return the votes Δx (B, N, 3) of ``features`` (B, N, feature_dim)."""

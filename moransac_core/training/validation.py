@@ -12,8 +12,13 @@ and scored after every ``validation.every_steps`` steps:
   lives in :mod:`moransac_core.inference`), mapped to the image through each pixel's nearest
   sampled point and scored by :func:`~moransac_core.metrics.evaluate_labels` (0.5 cm voxels).
   Raw clusters over-segment, so these numbers sit well below the pipeline's; they are for
-  comparing checkpoints. :func:`baseline_metrics` gives the same with zero votes (FPS + nearest
-  seed on x, the paper's ablation) as the reference a trained network should beat.
+  comparing checkpoints;
+* ``val_purity``: the share of labelled pixels whose raw cluster's most common plane label
+  is their own (1: no cluster straddles two planes). This is what DPC is for: the merge can
+  join pure sub-clusters, it cannot split mixed ones.
+
+:func:`baseline_metrics` gives the same with zero votes (FPS + nearest seed on x, the
+paper's ablation) as the reference a trained network should beat.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from moransac_core.training.config import TrainConfig
 from moransac_core.training.data import Sample, prepare_sample
 from moransac_core.training.losses import contrastive_loss
 
-METRICS = ('val_loss', 'val_inlier_fraction', 'val_voi', 'val_ri', 'val_sc')
+METRICS = ('val_loss', 'val_inlier_fraction', 'val_voi', 'val_ri', 'val_sc', 'val_purity')
 """Keys of :func:`validate`'s result, in CSV column order."""
 
 
@@ -98,7 +103,28 @@ def _synthetic(config: TrainConfig) -> object:
 def _score(frame: ValidationFrame, labels: np.ndarray) -> dict[str, float]:
     image = labels_to_image(frame.xyz_m, labels + 1, frame.full_xyz_m, frame.full_pixel_index,
                             frame.frame.shape)
-    return evaluate_labels(image, frame.frame.labels, frame.frame.depth_m, frame.frame.K)
+    scores = evaluate_labels(image, frame.frame.labels, frame.frame.depth_m, frame.frame.K)
+    return {**scores, 'purity': cluster_purity(image, frame.frame.labels)}
+
+
+def cluster_purity(clusters: np.ndarray, planes: np.ndarray) -> float:
+    """
+    Share of pixels whose cluster's most common plane label is their own.
+
+    ``clusters`` and ``planes`` are (H, W) integer images; pixels where ``clusters`` is 0 or
+    ``planes`` is -1 are left out (NaN when none is left).
+    """
+    keep = (clusters.reshape(-1) > 0) & (planes.reshape(-1) != -1)
+    if not keep.any():
+        return float('nan')
+    _, pair = np.unique(np.stack([clusters.reshape(-1)[keep], planes.reshape(-1)[keep]]),
+                        axis=1, return_inverse=True)
+    cluster_of_pair = np.zeros(pair.max() + 1, np.int64)
+    cluster_of_pair[pair] = clusters.reshape(-1)[keep]
+    counts = np.bincount(pair)
+    best = np.zeros(cluster_of_pair.max() + 1, np.int64)
+    np.maximum.at(best, cluster_of_pair, counts)
+    return float(best.sum() / keep.sum())
 
 
 def _mean(rows: list[dict[str, float]]) -> dict[str, float]:
