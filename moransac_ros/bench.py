@@ -79,7 +79,7 @@ def _feed(probe: Probe, feeder: Feeder, count: int, period_s: float, settle_s: f
     for index in range(count):
         due = start + index * period_s
         while (left := due - time.monotonic()) > 0:
-            probe.spin_once(min(left, 0.005))
+            probe.spin_once(left)  # returns early on a message: no busy loop
         feeder.publish(index)
     probe.spin_for(settle_s)
 
@@ -111,6 +111,10 @@ def run(args: argparse.Namespace) -> dict:
     """Both measurements; returns the results as a dict."""
     domain = int(os.environ.get('ROS_DOMAIN_ID', 10 + os.getpid() % 90))
     params = {'method': args.method, 'pipeline.num_points': args.num_points}
+    if args.image_depth is not None:
+        topics = RgbdTopics()
+        params.update({f'qos_overrides.{t}.subscription.depth': args.image_depth
+                       for t in (topics.color, topics.depth)})
     with Probe({CLUSTERS: PointCloud2}, domain, name='moransac_bench') as probe:
         feeder = Feeder(probe)
         segmenter = NodeProcess('segmenter', domain, params=params, log_dir=args.logs)
@@ -137,6 +141,8 @@ def run(args: argparse.Namespace) -> dict:
     counts = [line for line in segmenter.log.splitlines() if 'frames paired' in line]
     result = {
         'method': args.method, 'num_points': args.num_points, 'resolution': '640x480',
+        'image_depth': args.image_depth or 1,
+        'transports': os.environ.get('FASTDDS_BUILTIN_TRANSPORTS', 'DEFAULT'),
         'latency_frames': args.latency_frames, 'latency_received': len(latencies),
         'latency_ms_median': round(float(np.median(latencies)), 1) if latencies else None,
         'latency_ms_p90': round(float(np.percentile(latencies, 90)), 1) if latencies else None,
@@ -161,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--latency-period', type=float, default=2.5)
     parser.add_argument('--rate', type=float, default=30.0)
     parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--image-depth', type=int,
+                        help='override the keep-last depth (1) of the image subscriptions')
     parser.add_argument('--json', type=Path)
     parser.add_argument('--logs', type=Path, default=Path('out/bench_ros'))
     args = parser.parse_args(argv)

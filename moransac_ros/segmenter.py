@@ -112,6 +112,7 @@ class SegmenterNode(Node):
         self._slot: LatestSlot[tuple[Image, Image, CameraInfo | None]] = LatestSlot()
         self._info: CameraInfo | None = None
         self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0}
+        self._busy_s = 0.0
         self.create_subscription(Image, topics.color, self._on_color, qos,
                                  qos_overriding_options=overrides)
         self.create_subscription(Image, topics.depth, self._on_depth, qos,
@@ -193,17 +194,19 @@ class SegmenterNode(Node):
         self._clusters.publish(labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid], labels,
                                               header))
         self._planes.publish(plane_markers(summarize_clusters(xyz, labels), header))
+        seconds = time.perf_counter() - start
         self._counts['segmented'] += 1
-        self.get_logger().info(
-            f'{result.planes.shape[0]} planes in {(time.perf_counter() - start) * 1e3:.0f} ms',
-            throttle_duration_sec=LOG_PERIOD_S)
+        self._busy_s += seconds
+        self.get_logger().info(f'{result.planes.shape[0]} planes in {seconds * 1e3:.0f} ms',
+                               throttle_duration_sec=LOG_PERIOD_S)
 
     def summary(self) -> str:
         """One line of frame counts."""
         c = self._counts
+        mean_ms = self._busy_s / c['segmented'] * 1e3 if c['segmented'] else 0.0
         return (f'{c["paired"]} frames paired, {c["segmented"]} segmented, '
                 f'{self._slot.dropped} stale dropped, {c["malformed"]} malformed skipped, '
-                f'{self._pairer.unpaired} images unpaired')
+                f'{self._pairer.unpaired} images unpaired; {mean_ms:.0f} ms per frame')
 
     def close(self) -> None:
         """Stop the worker after the frame it is on."""
