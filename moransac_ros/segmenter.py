@@ -78,18 +78,20 @@ def build_segmenter(values: dict[str, Any]) -> PlaneSegmenter:
     """
     The segmenter the parameters name; MethodUnavailableError / ConfigError when it cannot
     be built (unknown method, missing weights, bad merge thresholds).
+
+    The learned methods get the node's merge thresholds, weights and device (which
+    ``make_segmenter`` does not take); the baselines their defaults.
     """
-    from moransac_core.methods import make_segmenter
+    from moransac_core.methods import LEARNED_METHODS, make_segmenter
 
     method, seed = values['method'], values['pipeline.seed']
     merge = dataclass_from_params('merge', MergeConfig, values)
-    variants = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
-                'fps-postprocess': 'fps-postprocess'}
-    if method not in variants:
+    if method not in LEARNED_METHODS:
         return make_segmenter(method, seed=seed)
-    from moransac_core.inference import MORansacConfig, MORansacSegmenter
+    from moransac_core.inference import METHOD_NAMES, MORansacConfig, MORansacSegmenter
 
-    config = MORansacConfig(variant=variants[method], merge=merge,
+    variant = {name: variant for variant, name in METHOD_NAMES.items()}[method]
+    config = MORansacConfig(variant=variant, merge=merge,
                             weights_path=values['model_path'] or None,
                             device=values['device'])
     return MORansacSegmenter(config, seed=seed)

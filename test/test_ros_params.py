@@ -55,3 +55,29 @@ def test_pipeline_ranges_match_the_dataclass(name: str, edge: int, outside: int)
     assert getattr(dataclass_from_params('pipeline', PipelineConfig, values), name) == edge
     with pytest.raises(ConfigError):
         dataclass_from_params('pipeline', PipelineConfig, {f'pipeline.{name}': outside})
+
+
+def test_segmenter_parameters_at_runtime() -> None:
+    import os
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from moransac_ros.segmenter import SegmenterNode
+
+    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
+                     'pipeline.num_points:=4000'], domain_id=10 + (os.getpid() * 7 + 50) % 90)
+    node = SegmenterNode()
+    try:
+        assert node._pipeline.num_points == 4000
+        results = node.set_parameters([Parameter('pipeline.num_points', value=5000)])
+        assert results[0].successful and node._pipeline.num_points == 5000
+        results = node.set_parameters([Parameter('pipeline.num_points', value=10)])
+        assert not results[0].successful and node._pipeline.num_points == 5000
+        results = node.set_parameters([Parameter('sync.tolerance_s', value=0.01)])
+        assert results[0].successful and node._pairer.tolerance_ns == 10_000_000
+        assert not node.set_parameters([Parameter('method', value='ops')])[0].successful
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
