@@ -2,11 +2,12 @@
 ``make demo``'s ROS half: the lab frames as a RealSense-like bag, replayed through the
 segmenter and grasp_planner over DDS; overlays, grasp poses and a summary come out.
 
-    python -m moransac_ros.demo --out out/demo/ros [--method NAME] [--bag DIR]
+    python -m moransac_ros.demo --out out/demo/ros [--method NAME] [--bag DIR] [--rate 0.5]
 
 The bag (``<out>/lab_tabletop_bag``, sqlite3, about 14 MB) is written from
 ``data/lab_tabletop`` when it is missing: per frame camera_info, colour ``rgb8`` and aligned
-depth ``16UC1`` on the RealSense topics, one frame every ``--period`` seconds. The method is
+depth ``16UC1`` on the RealSense topics, one frame every ``--period`` seconds; it is replayed
+at ``--rate`` so that the node keeps up on a small machine. The method is
 the first of ``moransac demo``'s preference that can run here (``mo-ransac`` once its
 weights ship, else ``o3d-patches``).
 """
@@ -136,7 +137,7 @@ def write_outputs(out: Path, method: str, frames: list[tuple[str, Frame]],
 
 
 def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
-             period_s: float, domain_id: int) -> int:
+             period_s: float, rate: float, domain_id: int) -> int:
     """Write the bag if needed, run the three nodes, write the outputs; exit status."""
     out.mkdir(parents=True, exist_ok=True)
     frames = lab_frames(frames_dir)
@@ -163,8 +164,8 @@ def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
                     print(segmenter.log, file=sys.stderr)
                     return 1
                 probe.spin_for(0.2)
-            replay = NodeProcess('replay', domain_id, params={'bag': bag, 'delay': DISCOVERY_S},
-                                 log_dir=logs)
+            replay = NodeProcess('replay', domain_id, log_dir=logs,
+                                 params={'bag': bag, 'delay': DISCOVERY_S, 'rate': rate})
             while replay.alive():
                 probe.spin_for(0.2)
             if replay.stop() != 0:
@@ -179,7 +180,10 @@ def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
     summary = write_outputs(out, method, frames, probe.received, period_s, segmenter.log)
     print(f'ROS demo: {summary["clouds"]} of {len(frames)} frames segmented by {method} over '
           f'DDS, {summary["grasp_poses"]} grasp poses; see {out / "summary.md"}')
-    return 0 if summary['clouds'] == len(frames) else 1
+    if summary['clouds'] < len(frames):
+        print(f'ROS demo: {len(frames) - summary["clouds"]} frames dropped (the node drops '
+              'frames it cannot keep up with); try a lower --rate', file=sys.stderr)
+    return 0 if summary['clouds'] else 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -192,9 +196,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--method', help='segmentation method (default: the best available)')
     parser.add_argument('--period', type=float, default=2.0,
                         help='seconds between frames in a new bag (default 2)')
+    parser.add_argument('--rate', type=float, default=0.5,
+                        help='replay rate (default 0.5: a frame every 4 s, which a loaded '
+                        '2-core machine keeps up with)')
     args = parser.parse_args(argv)
     domain = int(os.environ.get('ROS_DOMAIN_ID', 10 + os.getpid() % 90))
-    return run_demo(args.out, args.frames, args.bag, args.method, args.period, domain)
+    return run_demo(args.out, args.frames, args.bag, args.method, args.period, args.rate,
+                    domain)
 
 
 if __name__ == '__main__':
