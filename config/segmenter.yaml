@@ -15,6 +15,6 @@ segmenter:
       seed: 0
     merge:
       graph_neighbours: 16
-      max_gap_m: 0.02
-      plane_distance_m: 0.005
+      max_gap_m: 0.2
+      plane_distance_m: 0.008
       min_plane_fraction: 0.9

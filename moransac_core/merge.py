@@ -12,13 +12,17 @@ Two linked clusters ``a`` and ``b`` are merged when
 Units
 -----
 Everything is in metres (camera frame). The paper gives β = 0.2, γ = 0.9 and δ = 0.005
-without units. δ = 0.005 only makes sense in metres (5 mm of a depth camera's noise; in the
-network's 0.1 m units it would be 0.5 mm), but β = 0.2 m would join coplanar surfaces up to
-20 cm apart (the tops of two boxes of one height standing side by side). The default here is
-β = 0.02 m, the paper's number in the network's units (0.1 m,
-:mod:`moransac_core.model.config`) and about four point spacings of a 32768-point tabletop
-cloud: sub-clusters of one surface touch, separate surfaces do not.
-``MergeConfig(max_gap_m=0.2)`` gives the paper's value read as metres.
+without units; read as metres (δ = 0.005 makes sense only so: 5 mm of a depth camera's
+noise, against 0.5 mm in the network's 0.1 m units). The defaults, chosen on the validation
+frames (synthetic seeds 900-901, never those of evaluation; docs/BENCHMARKS.md):
+
+* β = 0.2 m, the paper's. Clutter cuts the table into pieces that are centimetres apart;
+  with β = 0.02 m (the paper's number in network units) those pieces stay apart and the
+  largest surface of the scene is over-segmented (SC 0.68 against 0.74). The cost: the tops
+  of two boxes of one height less than 20 cm apart merge too.
+* δ = 0.008 m instead of 0.005 m: the axial noise of a D435-class camera is about 3 mm at
+  1.5 m (σ grows with z²), so at 5 mm the far sub-clusters of one table fail the γ test.
+* γ = 0.9, the paper's.
 
 The graph, the order of merges and the two stages
 -------------------------------------------------
@@ -114,7 +118,7 @@ class MergeConfig:
         8 the many small sub-clusters of the objects crowd the lists of the table's
         sub-clusters and the table of the lab frames stays split in two, 16 joins it.
     max_gap_m : [β] Merge only clusters whose closest points are nearer than this (see the
-        module docstring for the choice of 0.02 m).
+        module docstring for the choices of β, δ and γ).
     plane_distance_m : [δ] A point lies on the other cluster's plane when it is closer than
         this.
     min_plane_fraction : [γ] Merge when more than this fraction of one cluster's points lies
@@ -126,8 +130,8 @@ class MergeConfig:
     """
 
     graph_neighbours: int = 16
-    max_gap_m: float = 0.02
-    plane_distance_m: float = 0.005
+    max_gap_m: float = 0.2
+    plane_distance_m: float = 0.008
     min_plane_fraction: float = 0.9
     relink_rounds: int = 3
 

@@ -147,8 +147,8 @@ def test_merge_keeps_parallel_planes_two_centimetres_apart() -> None:
     rng = np.random.default_rng(2)
     table = patch(rng, (-0.1, 0.0, 0.8), (0.1, 0.1), 200)
     step = patch(rng, (0.0, 0.0, 0.78), (0.1, 0.1), 200)  # a thin book beside it
-    # Even with a gap threshold that would allow it, the plane test keeps them apart.
-    result = merge_clusters(*clusters(table, step), MergeConfig(max_gap_m=0.2))
+    # The gap threshold (0.2 m) would allow it; the plane test keeps them apart.
+    result = merge_clusters(*clusters(table, step))
     assert result.num_groups == 2
 
 
@@ -157,8 +157,8 @@ def test_coplanar_box_tops_merge_only_when_beta_allows() -> None:
     top_a = patch(rng, (-0.15, 0.0, 0.7), (0.08, 0.08), 150)
     top_b = patch(rng, (0.0, 0.0, 0.7), (0.08, 0.08), 150)  # 7 cm apart, same height
     data = clusters(top_a, top_b)
-    assert merge_clusters(*data).num_groups == 2  # default beta = 0.02 m
-    assert merge_clusters(*data, MergeConfig(max_gap_m=0.2)).num_groups == 1  # paper's 0.2
+    assert merge_clusters(*data, MergeConfig(max_gap_m=0.02)).num_groups == 2
+    assert merge_clusters(*data).num_groups == 1  # the default, the paper's 0.2 m
 
 
 def test_box_faces_stay_apart_and_table_halves_join_across_parts() -> None:
