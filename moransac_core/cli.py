@@ -1,5 +1,6 @@
 """
-The ``moransac`` command: synthetic data, segmentation, evaluation and the demo.
+The ``moransac`` command: synthetic data, segmentation, evaluation, training, benchmarks and
+the demo.
 
 Every expected failure is one line on stderr naming the input and the problem; a bad frame in a
 batch is reported and skipped, and the exit status is 1 at the end.
@@ -75,6 +76,22 @@ def build_parser() -> argparse.ArgumentParser:
                        help='run folder (default: out/train/<config name>)')
     train.add_argument('--resume', action='store_true', help='continue from the last checkpoint')
 
+    bench = sub.add_parser('bench', help='benchmarks: stage times, merge scaling, real-frame '
+                           'quality (docs/BENCHMARKS.md)')
+    bench.add_argument('what', choices=('stages', 'merge', 'lab'),
+                       help='stages: median ms per stage; merge: merge time at --sizes points '
+                       '(first --methods entry); lab: label-free quality on --frames')
+    bench.add_argument('--methods', type=_split_list, default=['mo-ransac'],
+                       help='comma-separated method names')
+    bench.add_argument('--frames', type=Path, default=None,
+                       help='frame folder (default: the bundled lab frames)')
+    bench.add_argument('--limit', type=_positive_int, default=None, help='use the first N frames')
+    bench.add_argument('--repeats', type=_positive_int, default=3, help='timed runs per frame')
+    bench.add_argument('--sizes', type=_split_list, default=['8192', '32768', '131072'],
+                       help='point counts of `bench merge`')
+    bench.add_argument('--json', type=Path, default=None, help='also write the rows as JSON')
+    _add_pipeline_options(bench)
+
     demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')
     demo.add_argument('--frames', type=Path, default=None, help='frame folder (default: lab)')
     demo.add_argument('--method', choices=METHODS, default=None,
@@ -105,6 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {
         'synth': commands.synth, 'segment': commands.segment,
         'eval': commands.evaluate, 'demo': commands.demo, 'train': commands.train_model,
+        'bench': commands.bench,
     }[args.command]
     try:
         return handler(args)

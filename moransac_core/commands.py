@@ -178,6 +178,53 @@ def demo(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def bench(args: argparse.Namespace) -> int:
+    """``moransac bench stages|merge|lab``: print a markdown table, optionally write JSON."""
+    from moransac_core import benchmarks
+    from moransac_core.errors import ConfigError
+    from moransac_core.io.datasets import iter_frames
+    from moransac_core.methods import make_segmenter
+
+    frames, failures = [], 0
+    for _, frame in iter_frames(args.frames or _default_demo_frames()):
+        if isinstance(frame, FrameError):
+            print(frame, file=sys.stderr)
+            failures += 1
+        else:
+            frames.append(frame)
+        if args.limit and len(frames) == args.limit:
+            break
+    if not frames:
+        print('moransac bench: no frame could be read', file=sys.stderr)
+        return 1
+    config = _pipeline(args)
+
+    def make(name: str):
+        return make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
+
+    if args.what == 'stages':
+        rows = [{'method': name, **benchmarks.stage_times(frames, make(name), config,
+                                                         args.repeats)}
+                for name in args.methods]
+    elif args.what == 'merge':
+        try:
+            sizes = [int(size) for size in args.sizes]
+        except ValueError as error:
+            raise ConfigError(f'--sizes must be integers, got {args.sizes}') from error
+        rows = benchmarks.merge_scaling(frames[0], sizes, lambda: make(args.methods[0]),
+                                        args.repeats)
+    else:
+        rows = benchmarks.proxy_table(frames, {name: make(name) for name in args.methods},
+                                      config)
+    print(benchmarks.markdown(rows))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({'what': args.what, 'frames': len(frames),
+                                         'num_points': config.num_points, 'rows': rows},
+                                        indent=1))
+    return 1 if failures else 0
+
+
 def write_demo_summary(out: Path, method: str, frames_dir: Path, rows: list[dict]) -> None:
     """Write ``summary.json`` and a ``summary.md`` table of the demo frames."""
     out.mkdir(parents=True, exist_ok=True)

@@ -15,16 +15,22 @@ def cluster_quality(frame: Frame, result: FrameResult) -> dict[str, float]:
 
     ``coverage``: fraction of valid pixels with a label. ``median_rms_mm``: median over
     clusters of the RMS distance of their pixels' points to the cluster's plane.
+    ``within_10mm``: fraction of labelled pixels closer than 10 mm to their cluster's plane
+    (NaN without labelled pixels).
     """
     valid = np.flatnonzero(valid_depth_mask(frame.depth_m).reshape(-1))
     labels = result.labels.reshape(-1)[valid]
     xyz = backproject(frame.depth_m, frame.K, valid).astype(np.float64)
-    rms = []
+    rms, near, labelled = [], 0, 0
     for label, plane in enumerate(result.planes, start=1):
         points = xyz[labels == label]
         if len(points):
-            rms.append(float(np.sqrt(np.mean((points @ plane[:3] + plane[3]) ** 2))))
+            residual = np.abs(points @ plane[:3] + plane[3])
+            rms.append(float(np.sqrt(np.mean(residual ** 2))))
+            near += int(np.count_nonzero(residual < 0.01))
+            labelled += len(points)
     return {
         'coverage': float(np.mean(labels > 0)) if len(labels) else 0.0,
         'median_rms_mm': float(np.median(rms) * 1e3) if rms else float('nan'),
+        'within_10mm': near / labelled if labelled else float('nan'),
     }

@@ -1,0 +1,120 @@
+"""
+Benchmarks behind ``moransac bench``: stage times, merge scaling, label-free quality.
+
+Each returns plain rows (dicts) that :func:`markdown` turns into a table for
+docs/BENCHMARKS.md; the command also writes them as JSON. Times are wall-clock medians in
+milliseconds, after one warm-up run (imports, first-call allocations).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from moransac_core.io.frames import Frame
+from moransac_core.pipeline import PipelineConfig, prepare_cloud, segment_frame
+from moransac_core.quality import cluster_quality
+from moransac_core.segmentation import PlaneSegmenter
+
+PIPELINE_STAGES = ('cloud', 'segment', 'labels')
+"""Stages of :func:`~moransac_core.pipeline.segment_frame`: sampling with normals, the
+segmenter, labels mapped back to every valid pixel."""
+
+
+def _median_ms(values: Sequence[float]) -> float:
+    return float(np.median(values) * 1e3) if len(values) else float('nan')
+
+
+def stage_times(frames: Sequence[Frame], segmenter: PlaneSegmenter,
+                pipeline: PipelineConfig, repeats: int = 3) -> dict[str, float]:
+    """
+    Median milliseconds per stage of ``segmenter`` on ``frames``, each run ``repeats`` times.
+
+    Keys: ``cloud`` (sampling and normals), the segmenter's own stages when it reports them
+    (``last_stage_seconds``, e.g. split, network, ransac, merge, finish), ``labels`` (back to
+    every valid pixel) and ``total``. One untimed warm-up run on the first frame comes first.
+    """
+    segment_frame(frames[0], segmenter, pipeline)
+    rows: dict[str, list[float]] = {}
+    for frame in frames:
+        for _ in range(repeats):
+            result = segment_frame(frame, segmenter, pipeline)
+            inner = dict(getattr(segmenter, 'last_stage_seconds', {}) or {})
+            stages = {'cloud': result.stage_seconds['cloud'], **inner}
+            if not inner:
+                stages['segment'] = result.stage_seconds['segment']
+            stages['labels'] = result.stage_seconds['labels']
+            stages['total'] = result.seconds
+            for key, value in stages.items():
+                rows.setdefault(key, []).append(value)
+    return {key: _median_ms(values) for key, values in rows.items()}
+
+
+def merge_scaling(frame: Frame, sizes: Sequence[int], make: Callable[[], PlaneSegmenter],
+                  repeats: int = 3) -> list[dict[str, float]]:
+    """
+    The merge stage's median time on ``frame`` sampled to each of ``sizes`` points.
+
+    ``make`` builds the MO-RANSAC segmenter (any variant: its ``last_stage_seconds`` has a
+    ``merge`` entry). Rows: ``points``, ``merge_ms``, ``total_segment_ms`` and
+    ``ms_per_kpoint`` (merge time per 1000 points: flat when the cost grows linearly).
+    """
+    segmenter = make()
+    rows = []
+    for size in sizes:
+        cloud = prepare_cloud(frame, PipelineConfig(num_points=int(size))).cloud
+        segmenter.segment(cloud)  # warm-up at this size
+        merge, total = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            segmenter.segment(cloud)
+            total.append(time.perf_counter() - start)
+            merge.append(segmenter.last_stage_seconds['merge'])
+        rows.append({'points': len(cloud), 'merge_ms': _median_ms(merge),
+                     'total_segment_ms': _median_ms(total),
+                     'ms_per_kpoint': _median_ms(merge) / (len(cloud) / 1000)})
+    return rows
+
+
+def proxy_table(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
+                pipeline: PipelineConfig) -> list[dict[str, float | str]]:
+    """
+    Label-free quality of each method on real frames (no ground truth), averaged over frames.
+
+    Rows per method: ``within_10mm`` (share of labelled pixels within 10 mm of their
+    cluster's plane), ``coverage`` (share of valid pixels labelled), ``planes`` per frame,
+    ``median_rms_mm`` and ``ms`` per frame.
+    """
+    rows = []
+    for name, segmenter in segmenters.items():
+        scores, planes, seconds = [], [], []
+        for frame in frames:
+            result = segment_frame(frame, segmenter, pipeline)
+            scores.append(cluster_quality(frame, result))
+            planes.append(result.planes.shape[0])
+            seconds.append(result.seconds)
+        rows.append({'method': name, **{key: float(np.nanmean([s[key] for s in scores]))
+                                        for key in scores[0]},
+                     'planes': float(np.mean(planes)), 'ms': _median_ms(seconds)})
+    return rows
+
+
+def _cell(value: object) -> str:
+    if not isinstance(value, float):
+        return str(value)
+    return f'{value:.0f}' if abs(value) >= 100 else f'{value:.1f}' if abs(value) >= 10 else (
+        f'{value:.3f}')
+
+
+def markdown(rows: Sequence[dict]) -> str:
+    """A markdown table of ``rows`` (the keys of the first row are the columns)."""
+    if not rows:
+        return ''
+    keys = list(rows[0])
+    lines = ['| ' + ' | '.join(keys) + ' |', '|' + '---|' * len(keys)]
+    for row in rows:
+        cells = [_cell(row[k]) for k in keys]
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
