@@ -1,0 +1,67 @@
+"""``moransac bench`` and the label-free quality measures it reports."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from helpers import analytic_frame
+
+from moransac_core import benchmarks
+from moransac_core.cli import main
+from moransac_core.inference import STAGES, MORansacConfig, MORansacSegmenter
+from moransac_core.io.frames import save_frame
+from moransac_core.pipeline import FrameResult, PipelineConfig
+from moransac_core.quality import cluster_quality
+
+# Exact planes of the analytic frame's labels 1..3 (z = 0.8, 0.7, 0.65; normals face the camera).
+PLANES = np.array([[0, 0, -1, 0.8], [0, 0, -1, 0.7], [0, 0, -1, 0.65]], float)
+
+
+def test_within_10mm_counts_labelled_pixels_near_their_plane() -> None:
+    frame = analytic_frame()
+    exact = cluster_quality(frame, FrameResult(frame.labels, PLANES, 0.0))
+    assert exact['within_10mm'] == 1.0 and exact['median_rms_mm'] < 1e-3  # float32 depth
+    assert exact['coverage'] == 1.0
+    shifted = PLANES.copy()
+    shifted[2, 3] += 0.02  # label 3's plane 2 cm off
+    result = cluster_quality(frame, FrameResult(frame.labels, shifted, 0.0))
+    valid = frame.depth_m > 0
+    share_3 = np.mean(frame.labels[valid] == 3)
+    assert abs(result['within_10mm'] - (1 - share_3)) < 1e-9
+    unlabelled = frame.labels.copy()
+    unlabelled[unlabelled == 1] = 0
+    assert cluster_quality(frame, FrameResult(unlabelled, PLANES, 0.0))['coverage'] < 0.7
+
+
+def test_stage_times_report_every_mo_ransac_stage() -> None:
+    segmenter = MORansacSegmenter(MORansacConfig(variant='fps-postprocess', seeds_per_part=8))
+    times = benchmarks.stage_times([analytic_frame()], segmenter, PipelineConfig(num_points=512),
+                                   repeats=2)
+    assert set(times) == {'cloud', *STAGES, 'labels', 'total'}
+    assert all(value >= 0 for value in times.values())
+    assert times['total'] >= max(v for k, v in times.items() if k != 'total')
+
+
+def test_merge_scaling_samples_each_size() -> None:
+    rows = benchmarks.merge_scaling(
+        analytic_frame(), [256, 1024],
+        lambda: MORansacSegmenter(MORansacConfig(variant='fps-postprocess', seeds_per_part=8)),
+        repeats=1)
+    assert [row['points'] for row in rows] == [256, 1024]
+    assert all(row['merge_ms'] <= row['total_segment_ms'] for row in rows)
+
+
+def test_bench_lab_writes_a_row_per_method(tmp_path: Path, capsys) -> None:
+    save_frame(tmp_path / 'in' / 'a.npz', analytic_frame())
+    (tmp_path / 'in' / 'bad.npz').write_bytes(b'not a frame')
+    status = main(['bench', 'lab', '--methods', 'fps-postprocess,ransac', '--frames',
+                   str(tmp_path / 'in'), '--num-points', '2048', '--json',
+                   str(tmp_path / 'lab.json')])
+    assert status == 1  # the bad frame is reported, the good one still measured
+    assert 'bad.npz' in capsys.readouterr().err
+    rows = json.loads((tmp_path / 'lab.json').read_text())['rows']
+    assert [row['method'] for row in rows] == ['fps-postprocess', 'ransac']
+    assert all(row['within_10mm'] > 0.9 for row in rows)
+    assert rows[0]['planes'] == 3 and rows[0]['coverage'] > 0.95  # table and two box tops
