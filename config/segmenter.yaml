@@ -17,4 +17,4 @@ segmenter:
       graph_neighbours: 16
       max_gap_m: 0.2
       plane_distance_m: 0.008
-      min_plane_fraction: 0.9
+      min_plane_fraction: 0.8

@@ -22,7 +22,9 @@ frames (synthetic seeds 900-901, never those of evaluation; docs/BENCHMARKS.md):
   of two boxes of one height less than 20 cm apart merge too.
 * δ = 0.008 m instead of 0.005 m: the axial noise of a D435-class camera is about 3 mm at
   1.5 m (σ grows with z²), so at 5 mm the far sub-clusters of one table fail the γ test.
-* γ = 0.9, the paper's.
+* γ = 0.8 instead of 0.9: on those frames SC 0.738 against 0.732 and VOI 1.20 against 1.24
+  (noise and the refitted planes of merged groups leave more than a tenth of some
+  sub-clusters of one surface just outside δ).
 
 The graph, the order of merges and the two stages
 -------------------------------------------------
@@ -132,7 +134,7 @@ class MergeConfig:
     graph_neighbours: int = 16
     max_gap_m: float = 0.2
     plane_distance_m: float = 0.008
-    min_plane_fraction: float = 0.9
+    min_plane_fraction: float = 0.8
     relink_rounds: int = 3
 
     def __post_init__(self) -> None:
