@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument('--voxel', type=_floats, default=[0.005],
                           help='voxel size(s) in metres, comma-separated for a sweep')
     evaluate.add_argument('--json', type=Path, default=None, help='write all results as JSON')
+    evaluate.add_argument('--include', type=Path, action='append', default=None,
+                          help='add the methods of an earlier --json report of the same '
+                          'frames to the tables, JSON and plot (repeatable)')
     evaluate.add_argument('--plot', type=Path, default=None,
                           help='write a PNG of RI/SC/VOI against voxel size')
     _add_pipeline_options(evaluate)

@@ -83,8 +83,14 @@ def _frame_source(args: argparse.Namespace):
 
 def evaluate(args: argparse.Namespace) -> int:
     """``moransac eval``: markdown table per voxel size, JSON with per-frame numbers."""
-    from moransac_core.errors import MethodUnavailableError
-    from moransac_core.evaluation import evaluate_methods, markdown_table, plot_voxel_sweep
+    from moransac_core.errors import ConfigError, MethodUnavailableError
+    from moransac_core.evaluation import (
+        evaluate_methods,
+        include_report,
+        markdown_table,
+        plot_voxel_sweep,
+        report_from_json,
+    )
     from moransac_core.methods import METHODS, make_segmenter
 
     names = args.methods or list(METHODS)
@@ -103,6 +109,11 @@ def evaluate(args: argparse.Namespace) -> int:
     if not report.frames:
         print('moransac eval: no frame could be scored', file=sys.stderr)
         return 1
+    for path in args.include or []:
+        try:
+            include_report(report, report_from_json(json.loads(path.read_text())), str(path))
+        except (OSError, ValueError) as error:
+            raise ConfigError(f'--include {path}: {error}') from error
     print('\n\n'.join(markdown_table(report, voxel) for voxel in args.voxel))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -110,6 +110,42 @@ def _report_error(report: EvalReport, message: str) -> None:
     print(message, file=sys.stderr)
 
 
+def report_from_json(data: dict) -> EvalReport:
+    """Rebuild an :class:`EvalReport` from :meth:`EvalReport.to_json` output."""
+    try:
+        voxels = [float(v) for v in data['voxels_m']]
+        per_frame = data['per_frame']
+        report = EvalReport(list(per_frame), voxels, list(data['frames']),
+                            errors=list(data.get('errors', [])))
+        for method, rows in per_frame.items():
+            report.seconds[method] = [float(t) for t in rows['seconds']]
+            report.scores[method] = {v: list(rows[str(v)]) for v in voxels}
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(f'not an eval report (moransac eval --json): {error!r}') from error
+    return report
+
+
+def include_report(report: EvalReport, other: EvalReport, source: str) -> None:
+    """
+    Add the methods of ``other`` (same frames, every voxel of ``report``) to ``report``.
+
+    Methods ``report`` already has keep their own numbers. Raises ValueError naming
+    ``source`` when the frames differ or a voxel size is missing.
+    """
+    if other.frames != report.frames:
+        raise ValueError(f'{source}: scored other frames ({len(other.frames)}) than this run '
+                         f'({len(report.frames)})')
+    missing = [v for v in report.voxels_m if v not in other.voxels_m]
+    if missing:
+        raise ValueError(f'{source}: has no scores at voxel size(s) {missing}')
+    for method in other.methods:
+        if method in report.methods:
+            continue
+        report.methods.append(method)
+        report.scores[method] = {v: other.scores[method][v] for v in report.voxels_m}
+        report.seconds[method] = other.seconds[method]
+
+
 def markdown_table(report: EvalReport, voxel_m: float) -> str:
     """Return the summary at ``voxel_m`` as a markdown table (best VOI/RI/SC in bold)."""
     summaries = {m: report.summary(m, voxel_m) for m in report.methods}

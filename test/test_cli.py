@@ -113,6 +113,27 @@ def test_eval_synthetic_in_memory(tmp_path) -> None:
     assert '| ransac |' in done.stdout and 'VOI' in done.stdout
 
 
+def test_eval_include_adds_an_earlier_reports_methods(tmp_path) -> None:
+    common = ('eval', '--synthetic', '1', '--seed', '9', '--num-points', '4000', '--quiet',
+              '--voxel', '0.005,0.01')
+    first = tmp_path / 'ransac.json'
+    assert moransac(*common, '--methods', 'ransac', '--json', str(first)).returncode == 0
+    both = tmp_path / 'both.json'
+    done = moransac(*common, '--methods', 'ops', '--include', str(first), '--json', str(both),
+                    '--plot', str(tmp_path / 'sweep.png'))
+    assert done.returncode == 0, done.stderr
+    assert '| ransac |' in done.stdout and '| ops |' in done.stdout
+    data = json.loads(both.read_text())
+    assert set(data['per_frame']) == {'ops', 'ransac'}
+    assert data['summary']['0.005']['ransac'] == json.loads(first.read_text())['summary'][
+        '0.005']['ransac']
+    assert (tmp_path / 'sweep.png').stat().st_size > 0
+    other = moransac('eval', '--synthetic', '1', '--seed', '9', '--num-points', '4000',
+                     '--quiet', '--voxel', '0.02', '--methods', 'ops', '--include', str(first))
+    assert other.returncode == 2 and other.stderr.count('\n') == 1
+    assert 'no scores at voxel' in other.stderr
+
+
 def test_demo_writes_overlays_and_summary(tmp_path) -> None:
     lab = tmp_path / 'lab'
     lab.mkdir()
