@@ -274,3 +274,26 @@ def test_default_weights_paths() -> None:
     assert MORansacConfig(variant='depth').resolved_weights_path().name == 'dpc_depth.pt'
     assert MORansacConfig(variant='fps-postprocess').resolved_weights_path() is None
     assert MORansacConfig(weights_path='/x/y.pt').resolved_weights_path() == Path('/x/y.pt')
+
+
+# --- the shipped weights ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(('name', 'variant'), [('mo-ransac', 'rgbd'),
+                                                ('mo-ransac-depth', 'depth')])
+def test_shipped_weights_are_trained_and_segment_a_box(scene, name: str, variant: str) -> None:
+    from moransac_core.model import load_checkpoint
+
+    path = MORansacConfig(variant=variant).resolved_weights_path()
+    assert path.is_file() and path.stat().st_size < 5_000_000  # small, in the repository
+    model, dpc, extra = load_checkpoint(path)
+    assert dpc.use_rgb == (variant == 'rgbd')
+    assert extra['train']['step'] == extra['train']['total_steps'] > 0  # a finished run
+    # Training moved the votes off their near-zero start (vote_init_scale).
+    assert float(model.voting.norm.weight.abs().min()) > 10 * dpc.vote_init_scale
+    cloud, truth = scene
+    segmentation = make_segmenter(name).segment(cloud)
+    assert_valid(segmentation, cloud)
+    for face in range(len(FACES)):
+        values, counts = np.unique(segmentation.labels[truth == face], return_counts=True)
+        assert values[counts.argmax()] > 0 and counts.max() / counts.sum() >= 0.8, FACES[face]
