@@ -109,12 +109,15 @@ def _cell(value: object) -> str:
 
 
 def markdown(rows: Sequence[dict]) -> str:
-    """A markdown table of ``rows`` (the keys of the first row are the columns)."""
+    """A markdown table of ``rows``: every key of any row, in order of appearance; '-' where
+    a row has none (a baseline has no network stage)."""
     if not rows:
         return ''
-    keys = list(rows[0])
+    keys = list(dict.fromkeys(key for row in rows for key in row))
+    if 'total' in keys:  # the total last, after every stage
+        keys.append(keys.pop(keys.index('total')))
     lines = ['| ' + ' | '.join(keys) + ' |', '|' + '---|' * len(keys)]
     for row in rows:
-        cells = [_cell(row[k]) for k in keys]
+        cells = [_cell(row[k]) if k in row else '-' for k in keys]
         lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)

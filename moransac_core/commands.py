@@ -227,12 +227,12 @@ def bench(args: argparse.Namespace) -> int:
     else:
         rows = benchmarks.proxy_table(frames, {name: make(name) for name in args.methods},
                                       config)
-    print(benchmarks.markdown(rows))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({'what': args.what, 'frames': len(frames),
                                          'num_points': config.num_points, 'rows': rows},
                                         indent=1))
+    print(benchmarks.markdown(rows))
     return 1 if failures else 0
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -25,16 +26,29 @@ STARTUP_ERRORS = (MoransacError, ParameterException, ValueError)
 """Errors of a node's constructor that mean "cannot start": one log line, exit status 1."""
 
 
+_stop = threading.Event()
+_spinning = threading.Event()
+
+
 def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+    # While spin() runs, only ask it to stop: a KeyboardInterrupt raised in the middle of an
+    # executor turn can leave rclpy's handles locked, and destroy_node() then hangs.
+    if _spinning.is_set():
+        _stop.set()
+    else:
+        raise KeyboardInterrupt
 
 
 def spin(node: Node) -> int:
     """Spin until Ctrl-C or SIGTERM; return 0."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    while rclpy.ok(context=node.context):
-        executor.spin_once(timeout_sec=SPIN_PERIOD_S)  # back in Python to see signals
+    _spinning.set()
+    try:
+        while rclpy.ok(context=node.context) and not _stop.is_set():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)  # back in Python to see signals
+    finally:
+        _spinning.clear()
     return 0
 
 
@@ -46,11 +60,13 @@ def run_node(name: str, make: Callable[[], N], work: Callable[[N], int] = spin,
     A startup error is logged as one line under the logger ``name`` and gives 1.
     ``node.close()``, when the node has one, runs before the node is destroyed.
     """
-    # Ctrl-C and SIGTERM raise KeyboardInterrupt in the main thread (not rclpy's handler,
-    # which shuts the context down first), so close() still logs through a live context.
+    # Ctrl-C and SIGTERM stop spin() at its next turn, or raise KeyboardInterrupt in the main
+    # thread outside it (not rclpy's handler, which shuts the context down first), so
+    # close() still logs through a live context.
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     try:
         node = make()
     except STARTUP_ERRORS as exc:

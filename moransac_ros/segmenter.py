@@ -44,6 +44,8 @@ from moransac_ros.sync import LatestSlot, StampPairer
 CLUSTERS_TOPIC = '/moransac/clusters'
 PLANES_TOPIC = '/moransac/planes'
 LOG_PERIOD_S = 5.0
+INFO_WAIT_S = 0.5
+"""How long a frame paired before any camera_info waits for one before it is skipped."""
 MERGE_RANGES = {'graph_neighbours': (1, 1000), 'max_gap_m': (0.0, 1.0),
                 'plane_distance_m': (0.0, 0.1), 'min_plane_fraction': (0.0, 1.0)}
 """The merge thresholds the node exposes (MergeConfig's others keep their defaults)."""
@@ -113,6 +115,7 @@ class SegmenterNode(Node):
         self._pairer: StampPairer[Image, Image] = StampPairer(self._tolerance_ns())
         self._slot: LatestSlot[tuple[Image, Image, CameraInfo | None]] = LatestSlot()
         self._info: CameraInfo | None = None
+        self._info_seen = threading.Event()
         self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0}
         self._busy_s = 0.0
         self.create_subscription(Image, topics.color, self._on_color, qos,
@@ -151,6 +154,7 @@ class SegmenterNode(Node):
 
     def _on_info(self, msg: CameraInfo) -> None:
         self._info = msg
+        self._info_seen.set()
 
     def _offer(self, pair: tuple[Image, Image] | None) -> None:
         if pair is not None:
@@ -180,6 +184,11 @@ class SegmenterNode(Node):
 
     def _process(self, color: Image, depth: Image, info: CameraInfo | None) -> None:
         stamp = color.header.stamp
+        if info is None:
+            # The first camera_info can be taken by the executor just after the images it
+            # came with; wait for it here, in the worker, rather than skip that frame.
+            self._info_seen.wait(INFO_WAIT_S)
+            info = self._info
         try:
             frame = rgbd_frame(color, depth, info, f'frame {stamp.sec}.{stamp.nanosec:09d}')
         except (ConversionError, FrameError) as exc:

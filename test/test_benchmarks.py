@@ -65,3 +65,11 @@ def test_bench_lab_writes_a_row_per_method(tmp_path: Path, capsys) -> None:
     assert [row['method'] for row in rows] == ['fps-postprocess', 'ransac']
     assert all(row['within_10mm'] > 0.9 for row in rows)
     assert rows[0]['planes'] == 3 and rows[0]['coverage'] > 0.95  # table and two box tops
+
+
+def test_markdown_has_every_rows_keys_and_the_total_last() -> None:
+    table = benchmarks.markdown([{'method': 'a', 'cloud': 1.0, 'total': 3.0},
+                                 {'method': 'b', 'cloud': 2.0, 'merge': 0.5, 'total': 2.5}])
+    header, _, first, second = table.splitlines()
+    assert header == '| method | cloud | merge | total |'
+    assert first == '| a | 1.000 | - | 3.000 |' and second == '| b | 2.000 | 0.500 | 2.500 |'
