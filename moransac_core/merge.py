@@ -74,7 +74,8 @@ gives the same partition with:
 * planes and centroids from running sums (a merge adds them, O(1)); the graph as a K x K
   matrix whose contraction is an OR of two rows.
 
-On a 32768-point tabletop frame with 3 x 64 clusters this takes about 70 ms on 2 cores.
+On a 32768-point tabletop frame with 3 x 64 clusters this takes about 160-180 ms on 2 cores
+(docs/BENCHMARKS.md, "Merge scaling"; about 400 ms at 131072 points).
 """
 
 from __future__ import annotations
