@@ -13,8 +13,8 @@ Units
 -----
 Everything is in metres (camera frame). The paper gives β = 0.2, γ = 0.9 and δ = 0.005
 without units; read as metres (δ = 0.005 makes sense only so: 5 mm of a depth camera's
-noise, against 0.5 mm in the network's 0.1 m units). The defaults, chosen on the validation
-frames (synthetic seeds 900-901, never those of evaluation; docs/BENCHMARKS.md):
+noise, against 0.5 mm in the network's 0.1 m units). The defaults, chosen on validation
+frames (synthetic seeds 900-901; docs/BENCHMARKS.md says how):
 
 * β = 0.2 m, the paper's. Clutter cuts the table into pieces that are centimetres apart;
   with β = 0.02 m (the paper's number in network units) those pieces stay apart and the
