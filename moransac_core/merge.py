@@ -80,14 +80,13 @@ On a 32768-point tabletop frame with 3 x 64 clusters this takes about 160-180 ms
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from moransac_core.errors import ConfigError
+from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
 from moransac_core.ransac import INVALID_PLANE
 
@@ -140,19 +139,15 @@ class MergeConfig:
 
     def __post_init__(self) -> None:
         for name, low in (('graph_neighbours', 1), ('relink_rounds', 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(f'MergeConfig.{name} must be an int >= {low}, got '
-                                  f'{value!r}')
+            if not (is_int(getattr(self, name)) and getattr(self, name) >= low):
+                fail(self, name, f'an int >= {low}')
         for name in ('max_gap_m', 'plane_distance_m', 'min_plane_fraction'):
             value = getattr(self, name)
-            number = (isinstance(value, (int, float)) and not isinstance(value, bool)
-                      and math.isfinite(value) and value > 0)
+            number = is_number(value) and value > 0
             if name == 'min_plane_fraction' and not (number and value < 1):
-                raise ConfigError(f'MergeConfig.{name} must be in (0, 1), got {value!r}')
+                fail(self, name, 'in (0, 1)')
             if not number:
-                raise ConfigError(f'MergeConfig.{name} must be a finite number > 0, got '
-                                  f'{value!r}')
+                fail(self, name, 'a finite number > 0')
 
 
 @dataclass(frozen=True)

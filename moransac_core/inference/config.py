@@ -8,11 +8,10 @@ depth camera 0.5-1.5 m away (points about 5 mm apart, noise about 2 mm).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from moransac_core.errors import ConfigError
+from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.merge import MergeConfig
 
 VARIANTS = ('rgbd', 'depth', 'fps-postprocess')
@@ -31,20 +30,6 @@ WEIGHTS_DIR = Path(__file__).resolve().parents[1] / 'weights'
 
 DEFAULT_WEIGHTS = {'rgbd': 'dpc_rgbd.pt', 'depth': 'dpc_depth.pt'}
 """Checkpoint file name per variant, inside :data:`WEIGHTS_DIR`."""
-
-
-def _fail(owner: object, name: str, rule: str) -> None:
-    raise ConfigError(f'{type(owner).__name__}.{name} must be {rule}, got '
-                      f'{getattr(owner, name)!r}')
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
 
 
 @dataclass(frozen=True)
@@ -111,34 +96,34 @@ class MORansacConfig:
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
-            _fail(self, 'variant', f'one of {VARIANTS}')
+            fail(self, 'variant', f'one of {VARIANTS}')
         if self.network_scope not in NETWORK_SCOPES:
-            _fail(self, 'network_scope', f'one of {NETWORK_SCOPES}')
+            fail(self, 'network_scope', f'one of {NETWORK_SCOPES}')
         for name, low in (('num_parts', 1), ('kmeans_fit_points', 1), ('kmeans_n_init', 1),
                           ('seeds_per_part', 1), ('ransac_iterations', 1),
                           ('ransac_max_points', 3), ('min_cluster_points', 1)):
-            if not (_is_int(getattr(self, name)) and getattr(self, name) >= low):
-                _fail(self, name, f'an int >= {low}')
+            if not (is_int(getattr(self, name)) and getattr(self, name) >= low):
+                fail(self, name, f'an int >= {low}')
         if self.kmeans_fit_points < self.num_parts:
-            _fail(self, 'kmeans_fit_points', f'>= num_parts ({self.num_parts})')
+            fail(self, 'kmeans_fit_points', f'>= num_parts ({self.num_parts})')
         if self.torch_threads is not None and not (
-                _is_int(self.torch_threads) and self.torch_threads >= 1):
-            _fail(self, 'torch_threads', 'None or an int >= 1')
+                is_int(self.torch_threads) and self.torch_threads >= 1):
+            fail(self, 'torch_threads', 'None or an int >= 1')
         if self.max_network_points is not None and not (
-                _is_int(self.max_network_points) and self.max_network_points >= 1):
-            _fail(self, 'max_network_points', 'None or an int >= 1')
+                is_int(self.max_network_points) and self.max_network_points >= 1):
+            fail(self, 'max_network_points', 'None or an int >= 1')
         for name in ('ransac_threshold_m', 'reassign_radius_m'):
-            if not (_is_number(getattr(self, name)) and getattr(self, name) > 0):
-                _fail(self, name, 'a finite number > 0')
+            if not (is_number(getattr(self, name)) and getattr(self, name) > 0):
+                fail(self, name, 'a finite number > 0')
         if not isinstance(self.merge, MergeConfig):
-            _fail(self, 'merge', 'a MergeConfig')
+            fail(self, 'merge', 'a MergeConfig')
         for name in ('reassign_outliers', 'bf16'):
             if not isinstance(getattr(self, name), bool):
-                _fail(self, name, 'a bool')
+                fail(self, name, 'a bool')
         if self.weights_path is not None and not isinstance(self.weights_path, (str, Path)):
-            _fail(self, 'weights_path', 'None or a path')
+            fail(self, 'weights_path', 'None or a path')
         if not (isinstance(self.device, str) and self.device):
-            _fail(self, 'device', 'a torch device name')
+            fail(self, 'device', 'a torch device name')
 
     @property
     def uses_network(self) -> bool:

@@ -150,16 +150,7 @@ def validate(model: DPCNet, frames: list[ValidationFrame], config: TrainConfig,
             with torch.autocast(device.type, dtype=torch.bfloat16,
                                 enabled=config.autocast_bf16):
                 votes = model(features, sample.hierarchy.to(device))
-            votes = votes.float().cpu()
-            xyz = sample.features[:, :, :3]
-            result = contrastive_loss(xyz, votes, [sample.length], [sample.seeds],
-                                      [np.random.default_rng([*frame.loss_seed, 2])],
-                                      config.model.coord_unit_m, config.loss)
-            n = sample.length
-            labels, _ = assign_clusters(xyz[0, :n], votes[0, :n], min(config.validation.k, n))
-            rows.append({'val_loss': float(result.loss), 'val_inlier_fraction':
-                         result.inlier_fraction,
-                         **{f'val_{k}': v for k, v in _score(frame, labels).items()}})
+            rows.append(_frame_metrics(frame, votes.float().cpu(), config))
     finally:
         model.train(was_training)
     return _mean(rows)
@@ -167,17 +158,19 @@ def validate(model: DPCNet, frames: list[ValidationFrame], config: TrainConfig,
 
 def baseline_metrics(frames: list[ValidationFrame], config: TrainConfig) -> dict[str, float]:
     """:func:`validate` with zero votes: FPS seeds and nearest seed on x (no network)."""
-    rows = []
-    for frame in frames:
-        sample = frame.sample
-        xyz = sample.features[:, :, :3]
-        votes = torch.zeros_like(xyz)
-        result = contrastive_loss(xyz, votes, [sample.length], [sample.seeds],
-                                  [np.random.default_rng([*frame.loss_seed, 2])],
-                                  config.model.coord_unit_m, config.loss)
-        n = sample.length
-        labels, _ = assign_clusters(xyz[0, :n], votes[0, :n], min(config.validation.k, n))
-        rows.append({'val_loss': float(result.loss), 'val_inlier_fraction':
-                     result.inlier_fraction,
-                     **{f'val_{k}': v for k, v in _score(frame, labels).items()}})
-    return _mean(rows)
+    return _mean([_frame_metrics(frame, torch.zeros_like(frame.sample.features[:, :, :3]),
+                                 config) for frame in frames])
+
+
+def _frame_metrics(frame: ValidationFrame, votes: torch.Tensor,
+                   config: TrainConfig) -> dict[str, float]:
+    """The :data:`METRICS` of one frame for its votes (1, N, 3), float32 on the CPU."""
+    sample = frame.sample
+    xyz = sample.features[:, :, :3]
+    result = contrastive_loss(xyz, votes, [sample.length], [sample.seeds],
+                              [np.random.default_rng([*frame.loss_seed, 2])],
+                              config.model.coord_unit_m, config.loss)
+    n = sample.length
+    labels, _ = assign_clusters(xyz[0, :n], votes[0, :n], min(config.validation.k, n))
+    return {'val_loss': float(result.loss), 'val_inlier_fraction': result.inlier_fraction,
+            **{f'val_{k}': v for k, v in _score(frame, labels).items()}}
