@@ -8,9 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from moransac_core.errors import ConfigError
 from moransac_core.grasp import (
-    GraspTargetConfig,
-    pick_suction_target,
+    GraspConfig,
     rotation_to_quaternion,
+    select_grasp,
     summarize_clusters,
 )
 
@@ -65,42 +65,59 @@ def test_summary_matches_per_cluster_svd() -> None:
     assert np.allclose(np.einsum('ij,ij->i', clusters.normals, clusters.centroids) + d, 0)
 
 
-def test_picks_the_cluster_farthest_above_the_table() -> None:
+@pytest.mark.parametrize('strategy', ['highest_centroid', 'seal_aware'])
+def test_picks_the_cluster_farthest_above_the_table(strategy: str) -> None:
     xyz, labels = _scene(np.random.default_rng(1))
-    target = pick_suction_target(summarize_clusters(xyz, labels))
-    assert target is not None
-    assert (target.label, target.table_label) == (3, 1)  # not the side (4), not tiny 5
-    assert np.allclose(target.position, xyz[labels == 3].mean(axis=0))
+    selection = select_grasp(xyz, labels, GraspConfig(strategy=strategy))
+    target = selection.best
+    assert target is not None and selection.reason is None
+    assert (target.cluster, selection.table_label) == (3, 1)  # not the side (4), not tiny 5
+    if strategy == 'highest_centroid':
+        assert np.allclose(target.point, xyz[labels == 3].mean(axis=0))
+    else:  # a cup spot well inside the 8 x 5 cm top
+        assert abs(target.point[0] - 0.15) < 0.04 - 0.015 and abs(target.point[1] - 0.05) < 0.01
     assert target.height_m == pytest.approx(0.15, abs=0.002)
     assert np.allclose(target.approach, (0, 0, 1), atol=0.01)  # into the surface, away
+    assert np.allclose(target.normal, -target.approach)
+    assert np.allclose(target.rotation[:, 2], target.approach)
     assert np.allclose(target.rotation.T @ target.rotation, np.eye(3), atol=1e-9)
     assert np.linalg.det(target.rotation) == pytest.approx(1.0)
-    quaternion = target.quaternion
+    quaternion = rotation_to_quaternion(target.rotation)
     assert np.allclose(Rotation.from_quat(quaternion).as_matrix(), target.rotation, atol=1e-9)
+    reasons = {s.label: s.reason for s in selection.skipped}
+    assert 'tilted 90 deg' in reasons[4] and 'fewer than 200' in reasons[5]
+    assert selection.candidates.cluster[0] == 3 and len(selection.candidates) >= 2
 
 
 def test_tilt_and_size_limits_decide() -> None:
     xyz, labels = _scene(np.random.default_rng(2))
-    clusters = summarize_clusters(xyz, labels)
-    target = pick_suction_target(clusters, GraspTargetConfig(max_tilt_deg=90.0))
-    assert target is not None and target.label == 4  # the side is nearest the camera
-    target = pick_suction_target(clusters, GraspTargetConfig(min_cluster_points=10))
-    assert target is not None and target.label == 5
-    assert pick_suction_target(clusters, GraspTargetConfig(min_height_m=0.5)) is None
+    target = select_grasp(xyz, labels, GraspConfig(max_tilt_deg=90.0)).best
+    assert target is not None and target.cluster == 4  # the side is nearest the camera
+    selection = select_grasp(xyz, labels, GraspConfig(min_cluster_points=10))
+    assert selection.best.cluster == 3  # the 1 cm patch 5 is too small for the cup ...
+    assert 'smaller than the cup (' in {s.label: s.reason for s in selection.skipped}[5]
+    small_cup = GraspConfig(min_cluster_points=10, cup_radius_m=0.004)
+    assert select_grasp(xyz, labels, small_cup).best.cluster == 5  # ... not for a small one
+    selection = select_grasp(xyz, labels, GraspConfig(min_height_m=0.5))
+    assert selection.best is None and 'all 4 clusters skipped' in selection.reason
 
 
 def test_no_target_without_a_table_and_an_object() -> None:
     xyz, labels = _scene(np.random.default_rng(3))
     only_table = labels == 1
-    assert pick_suction_target(summarize_clusters(xyz[only_table], labels[only_table])) is None
+    selection = select_grasp(xyz[only_table], labels[only_table])
+    assert selection.best is None and 'besides the table (label 1)' in selection.reason
+    selection = select_grasp(np.zeros((0, 3)), np.zeros(0, int))
+    assert selection.best is None and selection.table_label is None
     assert len(summarize_clusters(np.zeros((0, 3)), np.zeros(0, int))) == 0
 
 
 def test_config_validation() -> None:
     for bad in ({'min_cluster_points': 2}, {'max_tilt_deg': 91.0}, {'min_height_m': -1.0},
-                {'min_cluster_points': True}):
+                {'min_cluster_points': True}, {'strategy': 'closest'}, {'cup_radius_m': 0.0},
+                {'max_rim_step_m': -1.0}, {'edge_weight': float('nan')}):
         with pytest.raises(ConfigError):
-            GraspTargetConfig(**bad)
+            GraspConfig(**bad)
 
 
 def test_quaternion_against_scipy() -> None:

@@ -3,19 +3,40 @@ Suction grasp targets from plane clusters.
 
 * :mod:`~moransac_core.grasp.clusters`: :class:`ClusterSet`, per-cluster centroid, plane,
   in-plane axes and extents of a labelled cloud, vectorised over clusters.
-* :mod:`~moransac_core.grasp.target`: the paper's rule (the centroid of the cluster farthest
-  from the supporting table plane) as :func:`pick_suction_target` with
-  :class:`GraspTargetConfig`, returning a :class:`GraspTarget` pose in the camera frame.
+* :mod:`~moransac_core.grasp.config`: :class:`GraspConfig`, the strategy (``STRATEGIES``),
+  the cup and the scoring weights.
+* :mod:`~moransac_core.grasp.select`: :func:`select_grasp` (a labelled cloud) and
+  :func:`select_grasp_in_frame` (a frame and its label image) return a
+  :class:`GraspSelection`: every candidate, the skipped clusters with their reasons, and the
+  best choice, in the camera frame.
+* :mod:`~moransac_core.grasp.seal`: where a cup seals on one cluster (``seal_aware``).
+* :mod:`~moransac_core.grasp.candidates`: :class:`GraspCandidates`, a struct of arrays with
+  transform, sort, save and load.
 """
 
+from moransac_core.grasp.candidates import CandidateFileError, GraspCandidates, tool_rotation
 from moransac_core.grasp.clusters import ClusterSet, rotation_to_quaternion, summarize_clusters
-from moransac_core.grasp.target import GraspTarget, GraspTargetConfig, pick_suction_target
+from moransac_core.grasp.config import STRATEGIES, GraspConfig
+from moransac_core.grasp.select import (
+    GraspChoice,
+    GraspSelection,
+    SkippedCluster,
+    select_grasp,
+    select_grasp_in_frame,
+)
 
 __all__ = [
+    'STRATEGIES',
+    'CandidateFileError',
     'ClusterSet',
-    'GraspTarget',
-    'GraspTargetConfig',
-    'pick_suction_target',
+    'GraspCandidates',
+    'GraspChoice',
+    'GraspConfig',
+    'GraspSelection',
+    'SkippedCluster',
     'rotation_to_quaternion',
+    'select_grasp',
+    'select_grasp_in_frame',
     'summarize_clusters',
+    'tool_rotation',
 ]

@@ -1,0 +1,134 @@
+"""
+Suction grasp candidates as one struct of arrays, with vectorised transform, sort and save.
+
+A candidate is a contact point on a surface and an approach direction into it (the suction
+cup's axis, the tool's z axis), with the cluster it lies on and a score (higher is better).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from moransac_core.errors import MoransacError
+
+__all__ = ['CandidateFileError', 'GraspCandidates', 'tool_rotation']
+
+
+class CandidateFileError(MoransacError):
+    """A grasp candidate file that cannot be read."""
+
+
+def tool_rotation(approach: np.ndarray, x_hint: np.ndarray | None = None) -> np.ndarray:
+    """
+    Return the (3, 3) tool rotation whose z axis is ``approach`` (unit, (3,)).
+
+    Its x axis is ``x_hint`` made orthogonal to z (default: whichever of the frame's x and y
+    axes is less parallel to z); the frame is right-handed.
+    """
+    z = np.asarray(approach, np.float64)
+    z = z / np.linalg.norm(z)
+    if x_hint is None:
+        x_hint = np.eye(3)[0] if abs(z[0]) < 0.9 else np.eye(3)[1]
+    x = np.asarray(x_hint, np.float64) - (np.asarray(x_hint, np.float64) @ z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.eye(3)[1] - z[1] * z if abs(z[1]) < 0.9 else np.eye(3)[2] - z[2] * z
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+@dataclass(frozen=True)
+class GraspCandidates:
+    """
+    K suction candidates in one frame (camera frame unless transformed).
+
+    Attributes
+    ----------
+    score : (K,) float64, higher is better.
+    point : (K, 3) float64 contact points, metres.
+    approach : (K, 3) float64 unit approach directions, into the surface.
+    cluster : (K,) int64 label of the cluster each candidate lies on.
+
+    """
+
+    score: np.ndarray
+    point: np.ndarray
+    approach: np.ndarray
+    cluster: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = np.shape(self.score)[0] if np.ndim(self.score) == 1 else -1
+        shapes = {'score': (k,), 'point': (k, 3), 'approach': (k, 3), 'cluster': (k,)}
+        for name, shape in shapes.items():
+            if k < 0 or np.shape(getattr(self, name)) != shape:
+                raise ValueError(f'candidate {name} must have shape {shape}, got '
+                                 f'{np.shape(getattr(self, name))}')
+
+    @classmethod
+    def empty(cls) -> GraspCandidates:
+        return cls(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))
+
+    @classmethod
+    def concatenate(cls, parts: list[GraspCandidates]) -> GraspCandidates:
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, name) for p in parts])
+                     for name in ('score', 'point', 'approach', 'cluster')))
+
+    def __len__(self) -> int:
+        return int(self.score.shape[0])
+
+    @property
+    def normal(self) -> np.ndarray:
+        """(K, 3) unit surface normals: minus the approach, towards the camera."""
+        return -self.approach
+
+    def take(self, index: np.ndarray | slice) -> GraspCandidates:
+        """The candidates at ``index`` (an index array, boolean mask or slice)."""
+        return GraspCandidates(self.score[index], self.point[index], self.approach[index],
+                               self.cluster[index])
+
+    def sort_by_score(self) -> GraspCandidates:
+        """Best first; ties keep their order."""
+        return self.take(np.argsort(-self.score, kind='stable'))
+
+    def transform(self, T: np.ndarray) -> GraspCandidates:
+        """Apply the (4, 4) rigid transform ``T`` (e.g. ``T_base_cam``) to points and axes."""
+        T = np.asarray(T, np.float64)
+        if T.shape != (4, 4):
+            raise ValueError(f'transform must be (4, 4), got {T.shape}')
+        R, t = T[:3, :3], T[:3, 3]
+        return GraspCandidates(self.score.copy(), self.point @ R.T + t, self.approach @ R.T,
+                               self.cluster.copy())
+
+    def save(self, path: str | Path) -> Path:
+        """Write an ``.npz`` with the four arrays."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, score=self.score, point=self.point, approach=self.approach,
+                            cluster=self.cluster)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> GraspCandidates:
+        """Read a file written by :meth:`save`; CandidateFileError names what is wrong."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {name: np.asarray(data[name]) for name in
+                          ('score', 'point', 'approach', 'cluster')}
+        except (OSError, ValueError, KeyError) as exc:
+            raise CandidateFileError(f'{path}: not a grasp candidate file ({exc})') from exc
+        try:
+            candidates = cls(arrays['score'].astype(np.float64),
+                             arrays['point'].astype(np.float64),
+                             arrays['approach'].astype(np.float64),
+                             arrays['cluster'].astype(np.int64))
+        except ValueError as exc:
+            raise CandidateFileError(f'{path}: {exc}') from exc
+        finite = all(np.isfinite(getattr(candidates, n)).all() for n in
+                     ('score', 'point', 'approach'))
+        if not finite:
+            raise CandidateFileError(f'{path}: non-finite values')
+        return candidates
