@@ -1,0 +1,407 @@
+"""
+Configuration of the robot layer: the driver, the safety envelope, the pick and the hand-eye.
+
+Every field is a scalar (bool, int, float, str) or a tuple of floats, so that ROS parameters
+can be declared from these dataclasses. Lists (from YAML) are accepted for the tuple fields and
+stored as tuples of floats. :class:`RobotSetup` bundles the four and checks them against each
+other (the observe and place poses lie inside the workspace, the pick's speeds under the caps);
+:func:`load_robot_config` reads it from ``config/robot.yaml``:
+
+.. code-block:: yaml
+
+    robot:
+      driver: {backend: sim, ip: 192.168.1.10, dry_run: true, ...}      # RobotConfig
+      safety: {workspace_min_m: [0.25, -0.4, 0.0], ...}                  # SafetyConfig
+      pick: {observe_pose: [0.45, 0.0, 0.4, 3.14159..., 0.0, 0.0], ...}  # PickConfig
+      hand_eye: {translation_m: [...], quaternion_xyzw: [...], calibrated: false}  # HandEye
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.errors import ConfigError
+from moransac_core.robot.errors import SafetyError
+from moransac_core.robot.safety import check_motion, check_pose
+from moransac_core.robot.transforms import translation_quaternion_to_matrix
+
+__all__ = [
+    'BACKENDS',
+    'HandEye',
+    'PickConfig',
+    'RobotConfig',
+    'RobotSetup',
+    'SafetyConfig',
+    'load_robot_config',
+]
+
+BACKENDS = ('sim', 'ur_rtde')
+_LOOK_DOWN = (math.pi, 0.0, 0.0)  # rotation vector of a tool z axis pointing down (-z base)
+
+
+def _vector_field(owner: object, name: str, size: int) -> None:
+    """Check that ``owner.name`` holds ``size`` finite numbers; store it as a float tuple."""
+    value = getattr(owner, name)
+    if not (isinstance(value, (list, tuple)) and len(value) == size
+            and all(is_number(v) for v in value)):
+        fail(owner, name, f'{size} finite numbers')
+    object.__setattr__(owner, name, tuple(float(v) for v in value))
+
+
+def _choice(owner: object, name: str, options: tuple[str, ...]) -> None:
+    if getattr(owner, name) not in options:
+        fail(owner, name, 'one of ' + ', '.join(repr(o) for o in options))
+
+
+def _positive(owner: object, name: str, upper: float = math.inf) -> None:
+    value = getattr(owner, name)
+    if not (is_number(value) and 0 < value <= upper):
+        fail(owner, name, 'a number > 0' if upper == math.inf else f'a number in (0, {upper}]')
+
+
+def _non_negative(owner: object, name: str) -> None:
+    value = getattr(owner, name)
+    if not (is_number(value) and value >= 0):
+        fail(owner, name, 'a finite number >= 0')
+
+
+def _flag(owner: object, name: str) -> None:
+    if not isinstance(getattr(owner, name), bool):
+        fail(owner, name, 'true or false')
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """
+    Which robot to talk to, and how its suction ejector and vacuum sensor are wired.
+
+    Attributes
+    ----------
+    backend : ``'sim'`` (:class:`~moransac_core.robot.sim.SimRobot`) or ``'ur_rtde'``
+        (:class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot`).
+    ip : the controller's address.
+    dry_run : when true nothing that moves the arm or switches an output is sent; poses and
+        inputs are still read. The default; set it false, on purpose, to move the arm.
+    connect_timeout_s : bound on each ur_rtde constructor (they block on a silent listener).
+    connect_retries : further attempts after a failed connect.
+    retry_delay_s : pause between connect attempts.
+    io_timeout_s : bound on every call that is not a move (reads, outputs, stop).
+    move_timeout_margin_s : a move may take its estimated duration plus this long.
+    rtde_frequency_hz : RTDE update rate; 125 works on CB3 and e-Series (500 on e-Series).
+    use_external_control_urcap : run the control script from the ExternalControl URCap
+        (a program with its node must be playing) instead of uploading it.
+    ur_cap_port : the URCap's script port.
+    suction_output : ``'standard'`` (controller DO 0-7) or ``'tool'`` (tool DO 0-1) drives
+        the ejector.
+    suction_output_index : which output.
+    suction_active_high : the output level that means suction on.
+    vacuum_input : ``'digital'`` (a bit of ``getActualDigitalInputBits``: 0-7 standard,
+        8-15 configurable, 16-17 tool) or ``'analog'`` (standard analog input 0 or 1).
+    vacuum_input_index : which bit or analog input.
+    vacuum_active_high : digital: the level that means vacuum; analog: vacuum is a reading
+        ``>= vacuum_threshold`` when true, ``<=`` when false.
+    vacuum_threshold : analog threshold, in the input's unit (V or mA).
+    stop_accel_m_s2 : deceleration of ``stopL``.
+
+    """
+
+    backend: str = 'sim'
+    ip: str = '192.168.1.10'
+    dry_run: bool = True
+    connect_timeout_s: float = 5.0
+    connect_retries: int = 2
+    retry_delay_s: float = 0.5
+    io_timeout_s: float = 1.0
+    move_timeout_margin_s: float = 5.0
+    rtde_frequency_hz: float = 125.0
+    use_external_control_urcap: bool = False
+    ur_cap_port: int = 50002
+    suction_output: str = 'standard'
+    suction_output_index: int = 0
+    suction_active_high: bool = True
+    vacuum_input: str = 'digital'
+    vacuum_input_index: int = 0
+    vacuum_active_high: bool = True
+    vacuum_threshold: float = 5.0
+    stop_accel_m_s2: float = 4.0
+
+    def __post_init__(self) -> None:
+        _choice(self, 'backend', BACKENDS)
+        if not (isinstance(self.ip, str) and self.ip.strip()):
+            fail(self, 'ip', 'a non-empty host name or address')
+        for name in ('dry_run', 'use_external_control_urcap', 'suction_active_high',
+                     'vacuum_active_high'):
+            _flag(self, name)
+        for name in ('connect_timeout_s', 'io_timeout_s', 'move_timeout_margin_s'):
+            _positive(self, name, 600.0)
+        _non_negative(self, 'retry_delay_s')
+        if not (is_int(self.connect_retries) and 0 <= self.connect_retries <= 10):
+            fail(self, 'connect_retries', 'an int in [0, 10]')
+        _positive(self, 'rtde_frequency_hz', 500.0)
+        if not (is_int(self.ur_cap_port) and 0 < self.ur_cap_port < 65536):
+            fail(self, 'ur_cap_port', 'a port number in [1, 65535]')
+        _choice(self, 'suction_output', ('standard', 'tool'))
+        top = 7 if self.suction_output == 'standard' else 1
+        if not (is_int(self.suction_output_index) and 0 <= self.suction_output_index <= top):
+            fail(self, 'suction_output_index', f'an int in [0, {top}] for a '
+                 f'{self.suction_output} output')
+        _choice(self, 'vacuum_input', ('digital', 'analog'))
+        top = 17 if self.vacuum_input == 'digital' else 1
+        if not (is_int(self.vacuum_input_index) and 0 <= self.vacuum_input_index <= top):
+            fail(self, 'vacuum_input_index', f'an int in [0, {top}] for a '
+                 f'{self.vacuum_input} input')
+        if not is_number(self.vacuum_threshold):
+            fail(self, 'vacuum_threshold', 'a finite number')
+        _positive(self, 'stop_accel_m_s2', 20.0)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """
+    The envelope every commanded tool pose and motion must stay in (base frame).
+
+    The box and the height limit are convex, so a linear move whose two ends pass stays
+    inside along its whole path.
+
+    Attributes
+    ----------
+    workspace_min_m, workspace_max_m : (3,) corners of the box the TCP must stay in.
+    table_z_m : height of the table top in the base frame.
+    min_height_above_table_m : the TCP stays at least this far above the table top.
+    max_speed_m_s : cap on every linear move's tool speed (a UR5 allows 1 m/s at most here).
+    max_accel_m_s2 : cap on every linear move's tool acceleration.
+    max_tool_tilt_deg : the tool z axis stays within this angle of straight down.
+
+    """
+
+    workspace_min_m: tuple[float, ...] = (0.25, -0.40, 0.0)
+    workspace_max_m: tuple[float, ...] = (0.65, 0.40, 0.45)
+    table_z_m: float = 0.0
+    min_height_above_table_m: float = 0.005
+    max_speed_m_s: float = 0.25
+    max_accel_m_s2: float = 1.2
+    max_tool_tilt_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        _vector_field(self, 'workspace_min_m', 3)
+        _vector_field(self, 'workspace_max_m', 3)
+        if not all(lo < hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m,
+                                             strict=True)):
+            fail(self, 'workspace_max_m', f'above workspace_min_m {self.workspace_min_m} on '
+                 'every axis')
+        if not is_number(self.table_z_m):
+            fail(self, 'table_z_m', 'a finite number')
+        _non_negative(self, 'min_height_above_table_m')
+        _positive(self, 'max_speed_m_s', 1.0)
+        _positive(self, 'max_accel_m_s2', 5.0)
+        if not (is_number(self.max_tool_tilt_deg) and 0 <= self.max_tool_tilt_deg <= 180):
+            fail(self, 'max_tool_tilt_deg', 'a number in [0, 180]')
+
+
+@dataclass(frozen=True)
+class PickConfig:
+    """
+    The poses, distances, speeds and waits of one suction pick.
+
+    Attributes
+    ----------
+    observe_pose : (6,) UR pose (base frame) where the wrist camera captures the scene.
+    place_pose : (6,) UR pose where the object is released.
+    pre_grasp_offset_m : the pre-grasp pose lies this far back from the target along the
+        approach direction.
+    push_depth_m : the approach ends this far past the surface, compressing the cup.
+    lift_height_m : after vacuum, the TCP rises this far straight up (base +z).
+    move_speed_m_s : speed of the free moves (pre-grasp, place, observe).
+    approach_speed_m_s : speed of the approach to contact (and of a retreat from it).
+    lift_speed_m_s : speed of the lift with the object held.
+    accel_m_s2 : acceleration of every move.
+    vacuum_timeout_s : vacuum must be reached this soon after suction on.
+    vacuum_poll_s : vacuum sensor polling period.
+    release_s : wait after suction off before leaving the place pose.
+    release_retries : on an abort, reconnects tried to switch suction off after a lost link.
+    max_capture_drift_m : the TCP may have moved at most this far since the capture.
+    retreat_on_vacuum_failure : after a vacuum failure (the arm is healthy) go back out and
+        to the observe pose; other failures leave the arm where it stopped.
+
+    """
+
+    observe_pose: tuple[float, ...] = (0.45, 0.0, 0.40, *_LOOK_DOWN)
+    place_pose: tuple[float, ...] = (0.30, -0.32, 0.20, *_LOOK_DOWN)
+    pre_grasp_offset_m: float = 0.10
+    push_depth_m: float = 0.005
+    lift_height_m: float = 0.10
+    move_speed_m_s: float = 0.20
+    approach_speed_m_s: float = 0.03
+    lift_speed_m_s: float = 0.10
+    accel_m_s2: float = 0.5
+    vacuum_timeout_s: float = 1.5
+    vacuum_poll_s: float = 0.02
+    release_s: float = 0.3
+    release_retries: int = 2
+    max_capture_drift_m: float = 0.01
+    retreat_on_vacuum_failure: bool = True
+
+    def __post_init__(self) -> None:
+        _vector_field(self, 'observe_pose', 6)
+        _vector_field(self, 'place_pose', 6)
+        for name in ('pre_grasp_offset_m', 'lift_height_m'):
+            _positive(self, name, 0.5)
+        if not (is_number(self.push_depth_m) and 0 <= self.push_depth_m <= 0.05):
+            fail(self, 'push_depth_m', 'a number in [0, 0.05]')
+        for name in ('move_speed_m_s', 'approach_speed_m_s', 'lift_speed_m_s'):
+            _positive(self, name, 1.0)
+        _positive(self, 'accel_m_s2', 5.0)
+        _positive(self, 'vacuum_timeout_s', 30.0)
+        _positive(self, 'vacuum_poll_s', 1.0)
+        _non_negative(self, 'release_s')
+        if not (is_int(self.release_retries) and 0 <= self.release_retries <= 10):
+            fail(self, 'release_retries', 'an int in [0, 10]')
+        _positive(self, 'max_capture_drift_m')
+        _flag(self, 'retreat_on_vacuum_failure')
+
+
+@dataclass(frozen=True)
+class HandEye:
+    """
+    The hand-eye calibration of the wrist camera: ``T_tcp_cam``.
+
+    ``T_tcp_cam`` maps points in the camera's optical frame (x right, y down, z forward, as
+    the depth image is back-projected) into the TCP frame; the camera's pose in the base
+    frame at a capture is ``T_base_cam = T_base_tcp @ T_tcp_cam``.
+
+    Attributes
+    ----------
+    translation_m : (3,) the optical frame's origin in the TCP frame.
+    quaternion_xyzw : (4,) the optical frame's orientation in the TCP frame, unit norm.
+    calibrated : false for the shipped placeholder; a live robot (dry_run off) refuses to
+        pick until a measured calibration sets it true.
+
+    """
+
+    translation_m: tuple[float, ...] = (0.0, -0.075, -0.10)
+    quaternion_xyzw: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)
+    calibrated: bool = False
+
+    def __post_init__(self) -> None:
+        _vector_field(self, 'translation_m', 3)
+        _vector_field(self, 'quaternion_xyzw', 4)
+        if abs(float(np.linalg.norm(self.quaternion_xyzw)) - 1.0) > 1e-3:
+            fail(self, 'quaternion_xyzw', 'a unit quaternion (norm within 1e-3 of 1)')
+        if max(abs(v) for v in self.translation_m) > 0.5:
+            fail(self, 'translation_m', 'within 0.5 m of the TCP on every axis')
+        _flag(self, 'calibrated')
+
+    @property
+    def T_tcp_cam(self) -> np.ndarray:  # noqa: N802 (the transform naming of STYLE.md)
+        """(4, 4) transform mapping camera optical-frame points into the TCP frame."""
+        return translation_quaternion_to_matrix(self.translation_m, self.quaternion_xyzw)
+
+
+_SECTIONS = {'driver': RobotConfig, 'safety': SafetyConfig, 'pick': PickConfig,
+             'hand_eye': HandEye}
+
+
+@dataclass(frozen=True)
+class RobotSetup:
+    """
+    Everything the robot layer needs, checked as a whole.
+
+    Attributes
+    ----------
+    driver : the backend and its wiring.
+    safety : the envelope.
+    pick : the pick's poses and speeds; the observe and place poses must pass ``safety``
+        and its speeds and acceleration must be under the caps.
+    hand_eye : the wrist camera's calibration.
+
+    """
+
+    driver: RobotConfig = field(default_factory=RobotConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    pick: PickConfig = field(default_factory=PickConfig)
+    hand_eye: HandEye = field(default_factory=HandEye)
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                fail(self, name, f'a {cls.__name__}')
+        pick = self.pick
+        try:
+            check_pose(pick.observe_pose, self.safety, 'pick.observe_pose')
+            check_pose(pick.place_pose, self.safety, 'pick.place_pose')
+            for name in ('move_speed_m_s', 'approach_speed_m_s', 'lift_speed_m_s'):
+                check_motion(getattr(pick, name), pick.accel_m_s2, self.safety, f'pick.{name}')
+        except SafetyError as error:
+            raise ConfigError(f'RobotSetup: {error}') from error
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the setup as plain values (tuples become lists), as YAML holds it."""
+        return {name: {key: list(value) if isinstance(value, tuple) else value
+                       for key, value in asdict(getattr(self, name)).items()}
+                for name in _SECTIONS}
+
+    @classmethod
+    def from_dict(cls, values: object) -> RobotSetup:
+        """Build a setup from :meth:`to_dict` output or YAML; missing keys take defaults."""
+        if not isinstance(values, dict):
+            raise ConfigError(f'robot must be a mapping of {", ".join(_SECTIONS)}, got '
+                              f'{type(values).__name__}')
+        unknown = sorted(str(key) for key in set(values) - set(_SECTIONS))
+        if unknown:
+            raise ConfigError(f'unknown key(s) {", ".join(f"robot.{k}" for k in unknown)}; '
+                              f'robot takes {", ".join(_SECTIONS)}')
+        sections = {name: _build(section, values.get(name) or {}, f'robot.{name}')
+                    for name, section in _SECTIONS.items()}
+        return cls(**sections)
+
+
+def _build(cls: type, values: object, where: str) -> Any:
+    """``cls(**values)`` after rejecting unknown keys, naming them by their dotted path."""
+    if not isinstance(values, dict):
+        raise ConfigError(f'{where} must be a mapping of {cls.__name__} fields, got '
+                          f'{type(values).__name__}')
+    known = [f.name for f in fields(cls)]
+    unknown = sorted(str(key) for key in set(values) - set(known))
+    if unknown:
+        raise ConfigError(f'unknown key(s) {", ".join(f"{where}.{k}" for k in unknown)}; '
+                          f'{where} takes {", ".join(known)}')
+    try:
+        return cls(**values)
+    except ConfigError as error:
+        raise ConfigError(f'{where}: {error}') from error
+
+
+def load_robot_config(path: str | Path) -> RobotSetup:
+    """
+    Read a :class:`RobotSetup` from a YAML file whose only top-level key is ``robot``.
+
+    Missing keys take their defaults; an unreadable file, invalid YAML, an unknown key or a
+    bad value raises :class:`~moransac_core.errors.ConfigError` with one line naming the file
+    and the dotted key.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ConfigError(f'{path}: cannot read the robot config ({error.strerror})') \
+            from error
+    try:
+        values = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ConfigError(f'{path}: not valid YAML ({first})') from error
+    if not (isinstance(values, dict) and list(values) == ['robot']):
+        keys = list(values) if isinstance(values, dict) else type(values).__name__
+        raise ConfigError(f'{path}: expected one top-level key robot, got {keys}')
+    try:
+        return RobotSetup.from_dict(values['robot'] or {})
+    except ConfigError as error:
+        raise ConfigError(f'{path}: {error}') from error

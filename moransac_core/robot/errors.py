@@ -1,0 +1,49 @@
+"""
+Exceptions of the robot layer; each carries a one-line, user-facing message.
+
+Every failure of a robot backend maps to one of these, so a caller can tell a refused target
+(:class:`SafetyError`, nothing was sent) from a lost link (:class:`RobotConnectionError`,
+:meth:`~moransac_core.robot.interface.Robot.reconnect` may help), a controller that stopped
+the arm (:class:`ProtectiveStopError`, a person must clear it) and a grasp that did not hold
+(:class:`VacuumError`).
+"""
+
+from moransac_core.errors import MoransacError
+
+__all__ = [
+    'DriverMissingError',
+    'ProtectiveStopError',
+    'RobotConnectionError',
+    'RobotError',
+    'RobotTimeoutError',
+    'SafetyError',
+    'VacuumError',
+]
+
+
+class RobotError(MoransacError):
+    """Base class of every error the robot layer raises on purpose."""
+
+
+class DriverMissingError(RobotError):
+    """The backend's driver package (ur_rtde) is not installed."""
+
+
+class RobotConnectionError(RobotError):
+    """The robot cannot be reached, or the link to it was lost; a reconnect may help."""
+
+
+class RobotTimeoutError(RobotConnectionError):
+    """The robot did not answer within its bound (a hung connect or a silent server)."""
+
+
+class SafetyError(RobotError):
+    """A target pose, speed or acceleration was refused before any command was sent."""
+
+
+class ProtectiveStopError(RobotError):
+    """The controller stopped the arm (protective or emergency stop); a person must clear it."""
+
+
+class VacuumError(RobotError):
+    """The suction cup never reached vacuum, or lost it while holding the object."""

@@ -1,0 +1,107 @@
+"""
+What a robot backend offers the pick: a TCP pose, linear moves, a suction output, a vacuum
+input and a stop.
+
+Every method either does what it says or raises a
+:class:`~moransac_core.robot.errors.RobotError`; none returns a failure flag. Moves block until
+the arm is there. Backends check every move against their
+:class:`~moransac_core.robot.config.SafetyConfig` before sending it (the pick also checks its
+whole plan first). Used as a context manager a robot connects on entry; on exit it stops and
+switches suction off when the block raised, and always closes.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from abc import ABC, abstractmethod
+from types import TracebackType
+
+import numpy as np
+
+from moransac_core.robot.errors import RobotError
+
+__all__ = ['Clock', 'Robot']
+
+log = logging.getLogger(__name__)
+
+
+class Clock:
+    """Wall time for waits and timeouts; the simulator swaps in a fake one."""
+
+    def now(self) -> float:
+        """Seconds on a monotonic clock."""
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        """Wait ``seconds``."""
+        time.sleep(max(0.0, seconds))
+
+
+class Robot(ABC):
+    """
+    A robot arm with a suction cup.
+
+    Poses are UR pose vectors ``[x, y, z, rx, ry, rz]`` of the TCP in the base frame (metres,
+    rotation vector in radians).
+    """
+
+    #: What waits and timeouts are measured with.
+    clock: Clock = Clock()
+
+    @property
+    @abstractmethod
+    def is_connected(self) -> bool:
+        """True while the backend believes its link to the robot works."""
+
+    @property
+    def is_live(self) -> bool:
+        """True when commands reach a real arm (a connected-for-real ur_rtde backend)."""
+        return False
+
+    @abstractmethod
+    def connect(self) -> None:
+        """Open the link (bounded in time); raise RobotConnectionError or RobotTimeoutError."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Close the link; never raises. Outputs keep their level on a UR."""
+
+    def reconnect(self) -> None:
+        """Close and connect again, with fresh connections."""
+        self.close()
+        self.connect()
+
+    @abstractmethod
+    def tcp_pose(self) -> np.ndarray:
+        """Return the (6,) actual TCP pose."""
+
+    @abstractmethod
+    def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
+        """Move the TCP linearly (in tool space) to the (6,) ``pose``, blocking until there."""
+
+    @abstractmethod
+    def suction(self, on: bool) -> None:
+        """Switch the suction ejector on or off."""
+
+    @abstractmethod
+    def vacuum_ok(self) -> bool:
+        """True when the vacuum sensor reports a sealed cup."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Decelerate any motion to rest."""
+
+    def __enter__(self) -> Robot:
+        self.connect()
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        if error is not None:
+            for name, call in (('stop', self.stop), ('suction off', lambda: self.suction(False))):
+                try:
+                    call()
+                except RobotError as failure:
+                    log.error('%s after %s failed: %s', name, type(error).__name__, failure)
+        self.close()

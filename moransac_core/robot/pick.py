@@ -1,0 +1,344 @@
+"""
+One suction pick with the wrist camera: plan it, check all of it, then run it.
+
+The camera rides on the wrist, so the camera's pose at a capture is
+``T_base_cam = T_base_tcp @ T_tcp_cam`` with ``T_base_tcp`` read when the frame was taken and
+``T_tcp_cam`` the hand-eye calibration. A target (a point and an approach direction into the
+surface, camera frame, e.g. a :class:`~moransac_core.grasp.GraspTarget`) becomes five
+waypoints in the base frame:
+
+``pre_grasp``  ``pre_grasp_offset_m`` back from the target along the approach;
+``contact``    ``push_depth_m`` past the surface along the approach (linear, slow);
+``lift``       ``lift_height_m`` straight up from contact;
+``place``      the configured place pose;
+``observe``    the configured observe pose.
+
+and the sequence is: move pre_grasp, move contact, suction on, wait for vacuum
+(``vacuum_timeout_s``), move lift, vacuum still there?, move place, vacuum still there?,
+suction off, wait ``release_s``, move observe. The tool's yaw keeps the capture pose's x axis
+(least wrist rotation). Every waypoint, the start pose and every speed pass the safety
+envelope before the first command, or nothing is sent.
+
+Aborts. Any error after the first command stops the arm and switches suction off: always,
+since every waypoint lies inside the workspace box above the table, so an object let go falls
+at most ``lift_height_m`` onto the table or the place area, which is safer than an arm
+carrying it with no vacuum feedback. When the link is lost, suction off is retried after a
+reconnect (``release_retries`` times): a UR keeps its outputs when RTDE drops. After a vacuum
+failure (a healthy arm) the pick retreats (back out to pre-grasp when it never gripped, then
+to the observe pose); after a protective stop or a lost link it does not move again.
+:meth:`PickController.pick` returns a :class:`PickOutcome` for every
+:class:`~moransac_core.robot.errors.RobotError`; other exceptions (bugs, Ctrl-C) get the same
+clean-up and are raised again.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from moransac_core.robot.config import RobotSetup
+from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
+from moransac_core.robot.interface import Robot
+from moransac_core.robot.safety import check_motion, check_pose
+from moransac_core.robot.transforms import as_transform, matrix_to_rotvec, rotation_from_approach
+
+__all__ = ['STAGES', 'PickController', 'PickOutcome', 'PickPlan', 'Waypoint', 'execute_pick',
+           'plan_pick']
+
+log = logging.getLogger(__name__)
+
+#: The stages of a pick, in order; a :class:`PickOutcome` names the last one entered.
+STAGES = ('plan', 'pre_grasp', 'contact', 'suction_on', 'vacuum', 'lift', 'place', 'release',
+          'observe', 'done')
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """
+    One linear move of a pick.
+
+    Attributes
+    ----------
+    name : ``'pre_grasp'``, ``'contact'``, ``'lift'``, ``'place'`` or ``'observe'``.
+    pose : (6,) UR pose of the TCP, base frame.
+    speed_m_s, accel_m_s2 : of the move to it.
+
+    """
+
+    name: str
+    pose: np.ndarray
+    speed_m_s: float
+    accel_m_s2: float
+
+
+@dataclass(frozen=True)
+class PickPlan:
+    """
+    A checked pick, in the base frame.
+
+    Attributes
+    ----------
+    T_base_cam : (4, 4) the camera's pose at the capture.
+    target_base : (3,) the target point.
+    approach_base : (3,) unit approach direction, into the surface.
+    waypoints : the moves, in order.
+
+    """
+
+    T_base_cam: np.ndarray
+    target_base: np.ndarray
+    approach_base: np.ndarray
+    waypoints: tuple[Waypoint, ...]
+
+    def waypoint(self, name: str) -> Waypoint:
+        """The waypoint called ``name``."""
+        return next(w for w in self.waypoints if w.name == name)
+
+
+@dataclass(frozen=True)
+class PickOutcome:
+    """
+    How a pick ended.
+
+    Attributes
+    ----------
+    ok : the object was placed and the arm is back at the observe pose.
+    reason : empty when ``ok``; else one line saying what went wrong (and what the clean-up
+        could not do).
+    stage : the last stage entered (one of :data:`STAGES`; ``'done'`` when ``ok``).
+    plan : the checked plan, None when planning refused the target.
+    vacuum_seen : vacuum was reached at some point.
+    released : suction is known to be off at the end (true when it was never on).
+    dry_run : nothing was sent; ``plan`` is what would have run.
+    error : the exception behind ``reason``, None when ``ok``.
+
+    """
+
+    ok: bool
+    reason: str
+    stage: str
+    plan: PickPlan | None
+    vacuum_seen: bool = False
+    released: bool = True
+    dry_run: bool = False
+    error: BaseException | None = None
+
+
+def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: object,
+              setup: RobotSetup) -> PickPlan:
+    """
+    Return the checked plan of a pick, or raise SafetyError (nothing is sent either way).
+
+    Parameters
+    ----------
+    point_cam : (3,) target point in the camera's optical frame at the capture, metres.
+    approach_cam : (3,) approach direction in that frame, into the surface.
+    T_base_tcp_capture : the TCP pose when the frame was captured, a (6,) UR pose or (4, 4).
+    setup : hand-eye, pick and safety configuration.
+
+    """
+    pick, safety = setup.pick, setup.safety
+    p_cam = np.asarray(point_cam, dtype=float)
+    a_cam = np.asarray(approach_cam, dtype=float)
+    if p_cam.shape != (3,) or a_cam.shape != (3,) or not (
+            np.all(np.isfinite(p_cam)) and np.all(np.isfinite(a_cam))):
+        raise SafetyError('target: point and approach must be 3 finite numbers each')
+    if np.linalg.norm(a_cam) < 1e-9:
+        raise SafetyError('target: the approach direction is zero')
+    try:
+        T_base_tcp = as_transform(T_base_tcp_capture)
+    except ValueError as error:
+        raise SafetyError(f'capture pose: {error}') from error
+    T_base_cam = T_base_tcp @ setup.hand_eye.T_tcp_cam
+    target = T_base_cam[:3, :3] @ p_cam + T_base_cam[:3, 3]
+    approach = T_base_cam[:3, :3] @ (a_cam / np.linalg.norm(a_cam))
+    rotvec = matrix_to_rotvec(rotation_from_approach(approach, T_base_tcp[:3, 0]))
+    up = np.array([0.0, 0.0, 1.0])
+    contact = target + pick.push_depth_m * approach
+
+    def pose(position: np.ndarray) -> np.ndarray:
+        return np.concatenate([position, rotvec])
+
+    waypoints = (
+        Waypoint('pre_grasp', pose(target - pick.pre_grasp_offset_m * approach),
+                 pick.move_speed_m_s, pick.accel_m_s2),
+        Waypoint('contact', pose(contact), pick.approach_speed_m_s, pick.accel_m_s2),
+        Waypoint('lift', pose(contact + pick.lift_height_m * up), pick.lift_speed_m_s,
+                 pick.accel_m_s2),
+        Waypoint('place', np.array(pick.place_pose), pick.move_speed_m_s, pick.accel_m_s2),
+        Waypoint('observe', np.array(pick.observe_pose), pick.move_speed_m_s, pick.accel_m_s2),
+    )
+    for waypoint in waypoints:
+        check_pose(waypoint.pose, safety, waypoint.name)
+        check_motion(waypoint.speed_m_s, waypoint.accel_m_s2, safety, waypoint.name)
+    return PickPlan(T_base_cam, target, approach, waypoints)
+
+
+class PickController:
+    """
+    Runs picks on one robot with one setup.
+
+    Parameters
+    ----------
+    robot : a connected backend.
+    setup : the configuration.
+    dry_run : plan and check, send nothing; defaults to ``setup.driver.dry_run``.
+
+    """
+
+    def __init__(self, robot: Robot, setup: RobotSetup, dry_run: bool | None = None) -> None:
+        self.robot = robot
+        self.setup = setup
+        self.dry_run = setup.driver.dry_run if dry_run is None else bool(dry_run)
+
+    def observe(self) -> np.ndarray:
+        """Move to the observe pose (not in dry run) and return the TCP pose to capture at."""
+        pick = self.setup.pick
+        check_pose(pick.observe_pose, self.setup.safety, 'observe')
+        if not self.dry_run:
+            self.robot.move_linear(pick.observe_pose, pick.move_speed_m_s, pick.accel_m_s2)
+        return self.robot.tcp_pose()
+
+    def pick(self, point_cam: object, approach_cam: object,
+             T_base_tcp_capture: object) -> PickOutcome:
+        """Plan, check and run one pick (see the module docstring); never leaves suction on."""
+        try:
+            plan = plan_pick(point_cam, approach_cam, T_base_tcp_capture, self.setup)
+            self._check_start(T_base_tcp_capture)
+        except SafetyError as error:
+            log.warning('pick refused before any command: %s', error)
+            return PickOutcome(False, str(error), 'plan', None, error=error,
+                               dry_run=self.dry_run)
+        if self.dry_run:
+            log.info('dry run: pick planned, nothing sent: %s',
+                     ', '.join(f'{w.name} {np.round(w.pose[:3], 3).tolist()}'
+                               for w in plan.waypoints))
+            return PickOutcome(True, '', 'plan', plan, dry_run=True)
+        return _Run(self.robot, self.setup, plan).execute()
+
+    def _check_start(self, T_base_tcp_capture: object) -> None:
+        """Refuse when the hand-eye is a placeholder on a live arm or the arm moved since."""
+        if self.dry_run:
+            return
+        if self.robot.is_live and not self.setup.hand_eye.calibrated:
+            raise SafetyError('hand_eye.calibrated is false: calibrate T_tcp_cam before a '
+                              'live pick')
+        try:
+            now = self.robot.tcp_pose()
+        except RobotError as error:
+            raise SafetyError(f'cannot read the TCP pose before the pick: {error}') from error
+        check_pose(now, self.setup.safety, 'start')
+        capture = as_transform(T_base_tcp_capture)
+        drift = float(np.linalg.norm(now[:3] - capture[:3, 3]))
+        limit = self.setup.pick.max_capture_drift_m
+        if drift > limit:
+            raise SafetyError(f'start: the TCP moved {drift:.4f} m since the capture (limit '
+                              f'{limit} m); capture again')
+
+
+class _Run:
+    """The state of one pick while it runs."""
+
+    def __init__(self, robot: Robot, setup: RobotSetup, plan: PickPlan) -> None:
+        self.robot, self.setup, self.plan = robot, setup, plan
+        self.stage = 'plan'
+        self.suction_maybe_on = False
+        self.vacuum_seen = False
+
+    def _move(self, name: str) -> None:
+        self.stage = name
+        waypoint = self.plan.waypoint(name)
+        self.robot.move_linear(waypoint.pose, waypoint.speed_m_s, waypoint.accel_m_s2)
+
+    def _wait_vacuum(self) -> None:
+        pick, clock = self.setup.pick, self.robot.clock
+        deadline = clock.now() + pick.vacuum_timeout_s
+        while not self.robot.vacuum_ok():
+            if clock.now() >= deadline:
+                raise VacuumError(f'vacuum not reached within {pick.vacuum_timeout_s} s at '
+                                  'contact')
+            clock.sleep(pick.vacuum_poll_s)
+        self.vacuum_seen = True
+
+    def _still_held(self, during: str) -> None:
+        if not self.robot.vacuum_ok():
+            raise VacuumError(f'vacuum lost during {during}')
+
+    def execute(self) -> PickOutcome:
+        robot = self.robot
+        try:
+            self._move('pre_grasp')
+            self._move('contact')
+            self.stage = 'suction_on'
+            self.suction_maybe_on = True
+            robot.suction(True)
+            self.stage = 'vacuum'
+            self._wait_vacuum()
+            self._move('lift')
+            self._still_held('lift')
+            self._move('place')
+            self._still_held('the move to the place pose')
+            self.stage = 'release'
+            robot.suction(False)
+            self.suction_maybe_on = False
+            robot.clock.sleep(self.setup.pick.release_s)
+            self._move('observe')
+        except RobotError as error:
+            return self._abort(error)
+        except BaseException as error:
+            self._abort(error)
+            raise
+        return PickOutcome(True, '', 'done', self.plan, vacuum_seen=self.vacuum_seen)
+
+    def _abort(self, error: BaseException) -> PickOutcome:
+        """Stop, release, maybe retreat; return the outcome saying what happened."""
+        stage, notes = self.stage, []
+        log.error('pick aborted at %s: %s', stage, error)
+        try:
+            self.robot.stop()
+        except RobotError as failure:
+            notes.append(f'stop failed ({failure})')
+        released = not self.suction_maybe_on or self._release(notes)
+        if isinstance(error, VacuumError) and self.setup.pick.retreat_on_vacuum_failure \
+                and released:
+            retreat = ('pre_grasp', 'observe') if stage == 'vacuum' else ('observe',)
+            try:
+                for name in retreat:
+                    waypoint = self.plan.waypoint(name)
+                    speed = (self.setup.pick.approach_speed_m_s if name == 'pre_grasp'
+                             else waypoint.speed_m_s)
+                    self.robot.move_linear(waypoint.pose, speed, waypoint.accel_m_s2)
+            except RobotError as failure:
+                notes.append(f'retreat failed ({failure})')
+        reason = f'{error}' + ''.join(f'; {note}' for note in notes)
+        if not isinstance(error, RobotError):
+            reason = f'{type(error).__name__}: {reason}'
+        return PickOutcome(False, reason, stage, self.plan, vacuum_seen=self.vacuum_seen,
+                           released=released, error=error)
+
+    def _release(self, notes: list[str]) -> bool:
+        """Switch suction off, reconnecting after a lost link; True when it is off."""
+        attempts = 1 + self.setup.pick.release_retries
+        last: RobotError | None = None
+        for attempt in range(attempts):
+            try:
+                if attempt > 0 or not self.robot.is_connected:
+                    self.robot.reconnect()
+                self.robot.suction(False)
+                return True
+            except RobotError as failure:
+                last = failure
+        notes.append(f'SUCTION MAY STILL BE ON: switching it off failed {attempts} time(s) '
+                     f'({last})')
+        log.critical('suction may still be on: %s', last)
+        return False
+
+
+def execute_pick(robot: Robot, point_cam: object, approach_cam: object,
+                 T_base_tcp_capture: object, setup: RobotSetup,
+                 dry_run: bool | None = None) -> PickOutcome:
+    """Run one pick with a throwaway :class:`PickController` (see :meth:`PickController.pick`)."""
+    return PickController(robot, setup, dry_run).pick(point_cam, approach_cam,
+                                                      T_base_tcp_capture)

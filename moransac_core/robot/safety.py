@@ -1,0 +1,89 @@
+"""
+The safety envelope: every commanded pose and motion is checked here before it is sent.
+
+:func:`check_pose` refuses a TCP pose outside the workspace box, too close to the table or
+tilted too far from straight down; :func:`check_motion` refuses a speed or acceleration above
+the caps. Both raise :class:`~moransac_core.robot.errors.SafetyError` saying what, where and by
+how much. The checks are convex (box, half-space), so a linear move whose two ends pass stays
+inside along its path; :func:`check_waypoints` checks a whole plan before its first command.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from moransac_core.robot.errors import SafetyError
+from moransac_core.robot.transforms import rotvec_to_matrix
+
+if TYPE_CHECKING:
+    from moransac_core.robot.config import SafetyConfig
+
+__all__ = ['check_motion', 'check_pose', 'check_waypoints', 'tool_tilt_deg']
+
+_AXES = 'xyz'
+
+
+def tool_tilt_deg(pose: object) -> float:
+    """Angle between the tool z axis of a (6,) UR pose and straight down (base -z), degrees."""
+    z_axis = rotvec_to_matrix(np.asarray(pose, dtype=float)[3:6])[:, 2]
+    return math.degrees(math.acos(max(-1.0, min(1.0, -float(z_axis[2])))))
+
+
+def check_pose(pose: object, safety: SafetyConfig, what: str = 'target') -> np.ndarray:
+    """
+    Return ``pose`` as a (6,) array, or raise SafetyError if the envelope refuses it.
+
+    Parameters
+    ----------
+    pose : (6,) UR pose ``[x, y, z, rx, ry, rz]`` of the TCP in the base frame.
+    safety : the envelope.
+    what : the pose's name in the message (``'pre_grasp'``, ``'pick.place_pose'``, ...).
+
+    """
+    p = np.asarray(pose, dtype=float)
+    if p.shape != (6,) or not np.all(np.isfinite(p)):
+        raise SafetyError(f'{what}: a pose must be 6 finite numbers, got {pose!r}')
+    for axis, (value, lo, hi) in enumerate(zip(p[:3], safety.workspace_min_m,
+                                               safety.workspace_max_m, strict=True)):
+        if value < lo:
+            raise SafetyError(f'{what}: {_AXES[axis]} = {value:.4f} m is {lo - value:.4f} m '
+                              f'below the workspace minimum {lo:.4f} m')
+        if value > hi:
+            raise SafetyError(f'{what}: {_AXES[axis]} = {value:.4f} m is {value - hi:.4f} m '
+                              f'above the workspace maximum {hi:.4f} m')
+    floor = safety.table_z_m + safety.min_height_above_table_m
+    if p[2] < floor:
+        raise SafetyError(f'{what}: z = {p[2]:.4f} m is {floor - p[2]:.4f} m below the lowest '
+                          f'allowed height {floor:.4f} m ({safety.min_height_above_table_m} m '
+                          f'above the table at {safety.table_z_m} m)')
+    tilt = tool_tilt_deg(p)
+    if tilt > safety.max_tool_tilt_deg:
+        raise SafetyError(f'{what}: tool tilted {tilt:.1f} deg from straight down, '
+                          f'{tilt - safety.max_tool_tilt_deg:.1f} deg over the '
+                          f'{safety.max_tool_tilt_deg} deg limit')
+    return p
+
+
+def check_motion(speed_m_s: float, accel_m_s2: float, safety: SafetyConfig,
+                 what: str = 'move') -> None:
+    """Raise SafetyError unless ``0 < speed <= max_speed`` and ``0 < accel <= max_accel``."""
+    for name, value, cap in (('speed', speed_m_s, safety.max_speed_m_s),
+                             ('acceleration', accel_m_s2, safety.max_accel_m_s2)):
+        unit = 'm/s' if name == 'speed' else 'm/s^2'
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise SafetyError(f'{what}: {name} must be a finite number > 0, got {value!r}')
+        if value > cap:
+            raise SafetyError(f'{what}: {name} {value} {unit} is {value - cap:.4g} {unit} over '
+                              f'the cap {cap} {unit}')
+
+
+def check_waypoints(waypoints: Iterable[tuple[str, object, float, float]],
+                    safety: SafetyConfig) -> None:
+    """Check every ``(name, pose, speed_m_s, accel_m_s2)``; raise on the first refused."""
+    for name, pose, speed, accel in waypoints:
+        check_pose(pose, safety, name)
+        check_motion(speed, accel, safety, name)

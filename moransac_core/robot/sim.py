@@ -1,0 +1,239 @@
+"""
+A kinematic robot for tests and for running the pick without an arm.
+
+:class:`SimRobot` moves instantly in wall time but advances its fake :class:`SimClock` by each
+move's duration, records every command it receives in :attr:`SimRobot.log` as
+``(name, args)``, models a vacuum sensor (vacuum some time after suction on when an object is
+under the cup) and injects the faults of :class:`SimFaults`: failing or hanging connects, a
+link that drops or stops answering, a protective stop, vacuum never reached or lost.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from moransac_core.robot.config import PickConfig, SafetyConfig
+from moransac_core.robot.errors import (
+    ProtectiveStopError,
+    RobotConnectionError,
+    RobotTimeoutError,
+)
+from moransac_core.robot.interface import Clock, Robot
+from moransac_core.robot.safety import check_motion, check_pose
+
+__all__ = ['SimClock', 'SimFaults', 'SimRobot', 'move_duration_s']
+
+log = logging.getLogger(__name__)
+
+
+def move_duration_s(start: np.ndarray, end: np.ndarray, speed_m_s: float,
+                    accel_m_s2: float) -> float:
+    """Duration of a trapezoidal (or triangular) linear move between two poses' positions."""
+    distance = float(np.linalg.norm(np.asarray(end[:3]) - np.asarray(start[:3])))
+    if distance == 0.0:
+        return 0.0
+    if distance >= speed_m_s**2 / accel_m_s2:
+        return distance / speed_m_s + speed_m_s / accel_m_s2
+    return 2.0 * math.sqrt(distance / accel_m_s2)
+
+
+class SimClock(Clock):
+    """A clock that only moves when told to (by sleeps and simulated moves)."""
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        self.t = float(start_s)
+
+    def now(self) -> float:
+        """The fake time, seconds."""
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        """Advance the fake time by ``seconds`` without waiting."""
+        self.t += max(0.0, float(seconds))
+
+
+@dataclass(frozen=True)
+class SimFaults:
+    """
+    Faults a :class:`SimRobot` injects. Move and command counts are 1-based; link faults are
+    one-shot (a reconnect clears them).
+
+    Attributes
+    ----------
+    fail_connect : the first this many connects raise RobotConnectionError.
+    hang_connect : the first this many connects raise RobotTimeoutError, as a listener that
+        never answers does after the connect timeout.
+    drop_after_commands : after this many commands the link drops; the next call raises
+        RobotConnectionError.
+    drop_on_move : this move stops halfway and the link drops (RobotConnectionError).
+    hang_on_move : the server stops answering during this move (RobotTimeoutError).
+    protective_stop_on_move : this move stops halfway in a protective stop; every later move
+        raises ProtectiveStopError until :meth:`SimRobot.clear_protective_stop`.
+    vacuum_never : the sensor never reports vacuum.
+    vacuum_lost_after_s : vacuum is lost this long after it was reached.
+
+    """
+
+    fail_connect: int = 0
+    hang_connect: int = 0
+    drop_after_commands: int | None = None
+    drop_on_move: int | None = None
+    hang_on_move: int | None = None
+    protective_stop_on_move: int | None = None
+    vacuum_never: bool = False
+    vacuum_lost_after_s: float | None = None
+
+
+class SimRobot(Robot):
+    """
+    A kinematic robot that records every command.
+
+    Parameters
+    ----------
+    safety : every move is checked against it first (SafetyError, nothing recorded).
+    start_pose : (6,) initial TCP pose; the default :class:`PickConfig` observe pose.
+    faults : what to break.
+    object_present : whether an object is under the cup when suction goes on: a flag, or a
+        predicate of the (6,) TCP pose at that moment.
+    vacuum_rise_s : time from suction on to vacuum with an object under the cup.
+    clock : the fake clock (one is made when omitted).
+    connect_timeout_s : how long a hanging connect takes on the fake clock.
+
+    """
+
+    def __init__(self, safety: SafetyConfig | None = None,
+                 start_pose: object = None,
+                 faults: SimFaults | None = None,
+                 object_present: bool | Callable[[np.ndarray], bool] = True,
+                 vacuum_rise_s: float = 0.05, clock: SimClock | None = None,
+                 connect_timeout_s: float = 5.0) -> None:
+        self.safety = safety if safety is not None else SafetyConfig()
+        self.faults = faults if faults is not None else SimFaults()
+        self.clock = clock if clock is not None else SimClock()
+        self.object_present = object_present
+        self.vacuum_rise_s = float(vacuum_rise_s)
+        self.connect_timeout_s = float(connect_timeout_s)
+        start = PickConfig().observe_pose if start_pose is None else start_pose
+        self.pose = np.asarray(start, dtype=float).copy()
+        #: Every command received, in order: ``(name, args)``.
+        self.log: list[tuple[str, tuple]] = []
+        self.suction_on = False
+        self.protective_stopped = False
+        self._connected = False
+        self._link_fault_used: set[str] = set()
+        self._connects = 0
+        self._moves = 0
+        self._commands = 0
+        self._grip_at: float | None = None  # fake time vacuum is (or would be) reached
+
+    @property
+    def commands(self) -> list[str]:
+        """The names in :attr:`log`, in order."""
+        return [name for name, _ in self.log]
+
+    @property
+    def is_connected(self) -> bool:
+        """See :meth:`Robot.is_connected`."""
+        return self._connected
+
+    def connect(self) -> None:
+        """See :meth:`Robot.connect`."""
+        self._connects += 1
+        if self._connects <= self.faults.hang_connect:
+            self.clock.sleep(self.connect_timeout_s)
+            raise RobotTimeoutError(f'sim: connect did not answer within '
+                                    f'{self.connect_timeout_s} s')
+        if self._connects <= self.faults.hang_connect + self.faults.fail_connect:
+            raise RobotConnectionError('sim: connection refused')
+        self._connected = True
+        self.log.append(('connect', ()))
+
+    def close(self) -> None:
+        """See :meth:`Robot.close`."""
+        if self._connected:
+            self.log.append(('close', ()))
+        self._connected = False
+
+    def clear_protective_stop(self) -> None:
+        """What a person does on the pendant after a protective stop."""
+        self.protective_stopped = False
+
+    def _link(self) -> None:
+        """Raise if the link is down, or drops now."""
+        if not self._connected:
+            raise RobotConnectionError('sim: not connected')
+        limit = self.faults.drop_after_commands
+        if (limit is not None and self._commands >= limit
+                and 'drop_after' not in self._link_fault_used):
+            self._link_fault_used.add('drop_after')
+            self._connected = False
+            raise RobotConnectionError(f'sim: connection dropped after {limit} commands')
+
+    def _record(self, name: str, *args: object) -> None:
+        self._link()
+        self.log.append((name, args))
+        self._commands += 1
+
+    def tcp_pose(self) -> np.ndarray:
+        """See :meth:`Robot.tcp_pose`."""
+        self._link()
+        return self.pose.copy()
+
+    def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
+        """See :meth:`Robot.move_linear`."""
+        target = check_pose(pose, self.safety, 'move_linear')
+        check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
+        self._record('move_linear', tuple(float(v) for v in target), float(speed_m_s),
+                     float(accel_m_s2))
+        self._moves += 1
+        if self.protective_stopped:
+            raise ProtectiveStopError('sim: protective stop active; clear it on the pendant')
+        k, faults = self._moves, self.faults
+        halfway = self.pose.copy()
+        halfway[:3] = 0.5 * (self.pose[:3] + target[:3])
+        duration = move_duration_s(self.pose, target, speed_m_s, accel_m_s2)
+        if k == faults.protective_stop_on_move:
+            self.clock.sleep(duration / 2)
+            self.pose, self.protective_stopped = halfway, True
+            raise ProtectiveStopError(f'sim: protective stop during move {k}')
+        if k == faults.drop_on_move and 'drop_move' not in self._link_fault_used:
+            self._link_fault_used.add('drop_move')
+            self.clock.sleep(duration / 2)
+            self.pose, self._connected = halfway, False
+            raise RobotConnectionError(f'sim: connection dropped during move {k}')
+        self.clock.sleep(duration)
+        self.pose = target.copy()
+        if k == faults.hang_on_move and 'hang_move' not in self._link_fault_used:
+            self._link_fault_used.add('hang_move')
+            self._connected = False
+            raise RobotTimeoutError(f'sim: no answer during move {k}')
+
+    def suction(self, on: bool) -> None:
+        """See :meth:`Robot.suction`."""
+        self._record('suction', bool(on))
+        if on and not self.suction_on:
+            present = self.object_present
+            under_cup = present(self.pose.copy()) if callable(present) else bool(present)
+            self._grip_at = (self.clock.now() + self.vacuum_rise_s
+                             if under_cup and not self.faults.vacuum_never else None)
+        if not on:
+            self._grip_at = None
+        self.suction_on = bool(on)
+
+    def vacuum_ok(self) -> bool:
+        """See :meth:`Robot.vacuum_ok`."""
+        self._link()
+        if not self.suction_on or self._grip_at is None:
+            return False
+        since = self.clock.now() - self._grip_at
+        lost_after = self.faults.vacuum_lost_after_s
+        return since >= 0 and (lost_after is None or since < lost_after)
+
+    def stop(self) -> None:
+        """See :meth:`Robot.stop`."""
+        self._record('stop')

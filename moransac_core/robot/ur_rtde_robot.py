@@ -1,0 +1,340 @@
+"""
+The UR backend: :class:`UrRtdeRobot` over ur_rtde's control, receive and IO interfaces.
+
+ur_rtde is imported inside :meth:`UrRtdeRobot.connect`, never at import time. Its constructors
+block on a listener that never answers, and any call can block on a controller that stops
+answering, so every call runs in a daemon thread with a bound (``connect_timeout_s`` for the
+constructors, ``io_timeout_s`` for reads and outputs, a move's estimated duration plus
+``move_timeout_margin_s`` for ``moveL``); a call past its bound raises
+:class:`~moransac_core.robot.errors.RobotTimeoutError` and marks the link broken (a constructor
+that answers late is disconnected at once). A failed call is diagnosed: protective or
+emergency stop :class:`~moransac_core.robot.errors.ProtectiveStopError`, lost link
+:class:`~moransac_core.robot.errors.RobotConnectionError`, anything else
+:class:`~moransac_core.robot.errors.RobotError`.
+
+With ``dry_run`` (the default) only the receive interface is opened: poses and inputs are read,
+while moves, outputs and stops are checked, logged and appended to
+:attr:`UrRtdeRobot.dry_run_log`, never sent. The control interface (which uploads a script and
+takes the arm) and the IO interface are not even constructed.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from moransac_core.robot.config import RobotConfig, SafetyConfig
+from moransac_core.robot.errors import (
+    DriverMissingError,
+    ProtectiveStopError,
+    RobotConnectionError,
+    RobotError,
+    RobotTimeoutError,
+)
+from moransac_core.robot.interface import Robot
+from moransac_core.robot.safety import check_motion, check_pose
+from moransac_core.robot.sim import move_duration_s
+
+__all__ = ['UrRtdeRobot', 'import_rtde']
+
+log = logging.getLogger(__name__)
+
+_PROTECTIVE_STOP_BIT = 2
+_EMERGENCY_STOP_BITS = (5, 6, 7)  # system, robot, any emergency stop
+
+
+def import_rtde() -> tuple[ModuleType, ModuleType, ModuleType]:
+    """Return the ``rtde_control``, ``rtde_receive`` and ``rtde_io`` modules."""
+    try:
+        import rtde_control
+        import rtde_io
+        import rtde_receive
+    except ImportError as error:
+        raise DriverMissingError(f'the ur_rtde backend needs ur_rtde ({error}); '
+                                 'pip install ur_rtde') from error
+    return rtde_control, rtde_receive, rtde_io
+
+
+def _disconnect_quietly(interface: Any) -> None:
+    try:
+        interface.disconnect()
+    except Exception as error:  # a late or broken interface: nothing more to do
+        log.debug('disconnect failed: %s', error)
+
+
+class UrRtdeRobot(Robot):
+    """
+    A UR arm driven through ur_rtde, with bounded calls and a dry-run mode.
+
+    Parameters
+    ----------
+    config : address, timeouts, wiring of the ejector and vacuum sensor, ``dry_run``.
+    safety : every move is checked against it before it is sent (or logged in dry run).
+
+    """
+
+    def __init__(self, config: RobotConfig | None = None,
+                 safety: SafetyConfig | None = None) -> None:
+        self.config = config if config is not None else RobotConfig(backend='ur_rtde')
+        self.safety = safety if safety is not None else SafetyConfig()
+        #: What dry run withheld, in order: ``(name, args)``.
+        self.dry_run_log: list[tuple[str, tuple]] = []
+        self._control: Any = None
+        self._receive: Any = None
+        self._io: Any = None
+        self._broken = False
+
+    @property
+    def dry_run(self) -> bool:
+        """True when nothing that moves or switches an output is sent."""
+        return self.config.dry_run
+
+    @property
+    def is_live(self) -> bool:
+        """True when connected with motion enabled."""
+        return not self.dry_run and self._control is not None
+
+    @property
+    def is_connected(self) -> bool:
+        """True when every opened interface reports its link up and no call has hung."""
+        opened = [i for i in (self._receive, self._control, self._io) if i is not None]
+        if self._broken or self._receive is None:
+            return False
+        try:
+            return all(bool(i.isConnected()) for i in opened)
+        except Exception:  # a broken binding is a broken link
+            return False
+
+    # -- bounded calls -------------------------------------------------------------------
+
+    def _bounded(self, what: str, fn: Callable[..., Any], *args: Any, timeout_s: float,
+                 on_late: Callable[[Any], None] | None = None) -> Any:
+        """Run ``fn(*args)`` in a daemon thread; raise RobotTimeoutError past ``timeout_s``."""
+        outcome: dict[str, Any] = {}
+        lock = threading.Lock()
+
+        def run() -> None:
+            try:
+                value = fn(*args)
+            except BaseException as error:
+                outcome['error'] = error
+                return
+            with lock:
+                outcome['value'] = value
+                late = outcome.get('abandoned', False)
+            if late and on_late is not None:
+                on_late(value)
+
+        thread = threading.Thread(target=run, name=f'ur_rtde {what}', daemon=True)
+        thread.start()
+        thread.join(timeout_s)
+        with lock:
+            if 'value' not in outcome and 'error' not in outcome:
+                outcome['abandoned'] = True
+                self._broken = True
+                raise RobotTimeoutError(f'{what}: no answer from {self.config.ip} within '
+                                        f'{timeout_s:.3g} s')
+        if 'error' in outcome:
+            raise outcome['error']
+        return outcome['value']
+
+    def _call(self, what: str, fn: Callable[..., Any], *args: Any,
+              timeout_s: float | None = None) -> Any:
+        """A bounded call on an open interface, its failures diagnosed."""
+        if self._broken:
+            raise RobotConnectionError(f'{what}: the link to {self.config.ip} is broken; '
+                                       'reconnect')
+        try:
+            return self._bounded(what, fn, *args,
+                                 timeout_s=timeout_s or self.config.io_timeout_s)
+        except RobotError:
+            raise
+        except Exception as error:
+            raise self._diagnose(what, error) from error
+
+    def _diagnose(self, what: str, error: BaseException | None) -> RobotError:
+        """The clearest exception for a failed or refused call."""
+        receive = self._receive
+        try:
+            bits = int(receive.getSafetyStatusBits()) if receive is not None else 0
+            stopped = bool(receive.isProtectiveStopped()) if receive is not None else False
+        except Exception:
+            bits, stopped = 0, False
+        if stopped or bits >> _PROTECTIVE_STOP_BIT & 1:
+            return ProtectiveStopError(f'{what}: the robot is in a protective stop; clear it '
+                                       'on the pendant')
+        if any(bits >> bit & 1 for bit in _EMERGENCY_STOP_BITS):
+            return ProtectiveStopError(f'{what}: the robot is emergency stopped; release the '
+                                       'e-stop and clear it on the pendant')
+        if not self.is_connected:
+            self._broken = True
+            return RobotConnectionError(f'{what}: the connection to {self.config.ip} was lost')
+        detail = f': {error}' if error is not None else ''
+        return RobotError(f'{what} failed{detail}')
+
+    def _need(self, name: str) -> Any:
+        interface = getattr(self, f'_{name}')
+        if interface is None:
+            raise RobotConnectionError(f'not connected to {self.config.ip}; call connect()')
+        return interface
+
+    # -- link ----------------------------------------------------------------------------
+
+    def connect(self) -> None:
+        """
+        Open the interfaces, each constructor bounded by ``connect_timeout_s``.
+
+        Tries ``1 + connect_retries`` times; raises RobotTimeoutError when the last attempt
+        hung, RobotConnectionError when it failed, DriverMissingError without ur_rtde.
+        """
+        if self.is_connected:
+            return
+        self.close()
+        modules = import_rtde()
+        cfg = self.config
+        attempts = 1 + cfg.connect_retries
+        last: RobotConnectionError | None = None
+        for attempt in range(1, attempts + 1):
+            try:
+                self._open(*modules)
+            except RobotConnectionError as error:
+                last = error
+                self.close()
+                log.warning('connect to %s, attempt %d of %d: %s', cfg.ip, attempt, attempts,
+                            error)
+                if attempt < attempts:
+                    time.sleep(cfg.retry_delay_s)
+                continue
+            mode = 'DRY RUN (receive only, nothing moves)' if cfg.dry_run else 'MOTION ENABLED'
+            log.warning('connected to UR at %s: %s', cfg.ip, mode)
+            return
+        assert last is not None
+        raise type(last)(f'cannot connect to UR at {cfg.ip} after {attempts} attempt(s): '
+                         f'{last}') from last
+
+    def _open(self, control_mod: ModuleType, receive_mod: ModuleType,
+              io_mod: ModuleType) -> None:
+        cfg = self.config
+        self._receive = self._construct('RTDEReceiveInterface', receive_mod.RTDEReceiveInterface,
+                                        cfg.ip, cfg.rtde_frequency_hz)
+        if cfg.dry_run:
+            return
+        control = control_mod.RTDEControlInterface
+        if cfg.use_external_control_urcap:
+            args: tuple = (cfg.ip, cfg.rtde_frequency_hz, control.FLAG_USE_EXT_UR_CAP,
+                           cfg.ur_cap_port)
+        else:
+            args = (cfg.ip, cfg.rtde_frequency_hz)
+        self._control = self._construct('RTDEControlInterface', control, *args)
+        self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
+
+    def _construct(self, what: str, cls: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return self._bounded(what, cls, *args, timeout_s=self.config.connect_timeout_s,
+                                 on_late=_disconnect_quietly)
+        except RobotError:
+            raise
+        except Exception as error:
+            raise RobotConnectionError(f'{what}({self.config.ip}): {error}') from error
+
+    def close(self) -> None:
+        """Disconnect every interface (bounded, errors ignored); outputs keep their level."""
+        for name in ('_control', '_io', '_receive'):
+            interface = getattr(self, name)
+            setattr(self, name, None)
+            if interface is not None:
+                try:
+                    self._bounded(f'{name[1:]} disconnect', interface.disconnect,
+                                  timeout_s=self.config.io_timeout_s)
+                except Exception as error:
+                    log.debug('%s disconnect: %s', name[1:], error)
+        self._broken = False
+
+    # -- reads ---------------------------------------------------------------------------
+
+    def tcp_pose(self) -> np.ndarray:
+        """Return the (6,) actual TCP pose (``getActualTCPPose``), also in dry run."""
+        receive = self._need('receive')
+        pose = np.asarray(self._call('getActualTCPPose', receive.getActualTCPPose), dtype=float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise RobotError(f'getActualTCPPose returned {pose.tolist()!r}, not 6 numbers')
+        return pose
+
+    def vacuum_ok(self) -> bool:
+        """Read the vacuum sensor as configured (digital bit or analog threshold)."""
+        cfg, receive = self.config, self._need('receive')
+        if cfg.vacuum_input == 'digital':
+            bits = int(self._call('getActualDigitalInputBits', receive.getActualDigitalInputBits))
+            return bool(bits >> cfg.vacuum_input_index & 1) == cfg.vacuum_active_high
+        name = f'getStandardAnalogInput{cfg.vacuum_input_index}'
+        value = float(self._call(name, getattr(receive, name)))
+        if cfg.vacuum_active_high:
+            return value >= cfg.vacuum_threshold
+        return value <= cfg.vacuum_threshold
+
+    def protective_stopped(self) -> bool:
+        """True in a protective or emergency stop (``getSafetyStatusBits``)."""
+        receive = self._need('receive')
+        bits = int(self._call('getSafetyStatusBits', receive.getSafetyStatusBits))
+        return any(bits >> bit & 1 for bit in (_PROTECTIVE_STOP_BIT, *_EMERGENCY_STOP_BITS))
+
+    # -- commands ------------------------------------------------------------------------
+
+    def _withheld(self, name: str, *args: object) -> None:
+        self.dry_run_log.append((name, args))
+        log.info('dry run: %s%s not sent', name, args)
+
+    def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
+        """
+        ``moveL`` to ``pose``, blocking; the bound is the estimated duration plus a margin.
+
+        The pose and motion are checked against the safety config first (SafetyError), and a
+        protective stop is reported before sending (ProtectiveStopError).
+        """
+        target = check_pose(pose, self.safety, 'move_linear')
+        check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
+        if self.dry_run:
+            self._withheld('move_linear', tuple(float(v) for v in target), float(speed_m_s),
+                           float(accel_m_s2))
+            return
+        control = self._need('control')
+        if self.protective_stopped():
+            raise self._diagnose('moveL', None)
+        start = self.tcp_pose()
+        bound = (move_duration_s(start, target, speed_m_s, accel_m_s2)
+                 + self.config.move_timeout_margin_s)
+        done = self._call('moveL', control.moveL, [float(v) for v in target], float(speed_m_s),
+                          float(accel_m_s2), False, timeout_s=bound)
+        if done is False:
+            raise self._diagnose('moveL', None)
+
+    def suction(self, on: bool) -> None:
+        """Set the ejector's digital output (standard or tool) to the level meaning ``on``."""
+        cfg = self.config
+        if self.dry_run:
+            self._withheld('suction', bool(on))
+            return
+        io = self._need('io')
+        level = bool(on) == cfg.suction_active_high
+        if cfg.suction_output == 'standard':
+            what, setter = f'setStandardDigitalOut({cfg.suction_output_index})', \
+                io.setStandardDigitalOut
+        else:
+            what, setter = f'setToolDigitalOut({cfg.suction_output_index})', \
+                io.setToolDigitalOut
+        if self._call(what, setter, cfg.suction_output_index, level) is False:
+            raise self._diagnose(what, None)
+
+    def stop(self) -> None:
+        """``stopL`` with ``stop_accel_m_s2``."""
+        if self.dry_run:
+            self._withheld('stop')
+            return
+        control = self._need('control')
+        self._call('stopL', control.stopL, self.config.stop_accel_m_s2)
