@@ -1,8 +1,20 @@
-# Parameters of the grasp_planner node (moransac_core.grasp.GraspTargetConfig defaults);
+# Parameters of the grasp_planner node (moransac_core.grasp.GraspConfig defaults);
 # test_config_mirrors.py holds them equal.
 grasp_planner:
   ros__parameters:
     target:
+      strategy: highest_centroid
+      cup_radius_m: 0.015
       min_cluster_points: 200
       max_tilt_deg: 30.0
       min_height_m: 0.01
+      max_plane_rms_m: 0.004
+      edge_margin_m: 0.003
+      max_footprint_rms_m: 0.0025
+      max_rim_step_m: 0.003
+      height_scale_m: 0.05
+      height_weight: 1.0
+      edge_weight: 0.5
+      flatness_weight: 0.25
+      angle_weight: 0.25
+      max_candidates_per_cluster: 8

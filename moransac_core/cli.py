@@ -37,6 +37,7 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of every sub-command."""
+    from moransac_core.grasp import STRATEGIES, GraspConfig
     from moransac_core.methods import METHODS
 
     parser = argparse.ArgumentParser(
@@ -95,6 +96,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--json', type=Path, default=None, help='also write the rows as JSON')
     _add_pipeline_options(bench)
 
+    grasp = sub.add_parser('grasp', help='a suction target for a frame, or a JSON-lines '
+                           'service of them (--serve)')
+    grasp.add_argument('frame', nargs='?', type=Path, default=None, help='frame .npz file')
+    grasp.add_argument('--serve', action='store_true',
+                       help='answer JSON lines {"frame": PATH} from stdin on stdout')
+    grasp.add_argument('--method', choices=METHODS, default='mo-ransac')
+    grasp.add_argument('--strategy', choices=STRATEGIES, default=GraspConfig().strategy)
+    grasp.add_argument('--cup-radius-m', type=float, default=GraspConfig().cup_radius_m,
+                       help='suction cup rim radius')
+    _add_pipeline_options(grasp)
+
     demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')
     demo.add_argument('--frames', type=Path, default=None, help='frame folder (default: lab)')
     demo.add_argument('--method', choices=METHODS, default=None,
@@ -125,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {
         'synth': commands.synth, 'segment': commands.segment,
         'eval': commands.evaluate, 'demo': commands.demo, 'train': commands.train_model,
-        'bench': commands.bench,
+        'bench': commands.bench, 'grasp': commands.grasp,
     }[args.command]
     try:
         return handler(args)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from moransac_core.errors import FrameError
+from moransac_core.errors import ConfigError, FrameError
 from moransac_core.pipeline import FrameResult, PipelineConfig, segment_frame
 
 # The method `make demo` uses when none is named: the best one this build can run, by the
@@ -249,3 +249,37 @@ def write_demo_summary(out: Path, method: str, frames_dir: Path, rows: list[dict
                      f'{row["coverage"]:.2f} | {row["median_rms_mm"]:.1f} | '
                      f'![{row["frame"]}]({row["overlay"]}) |')
     (out / 'summary.md').write_text('\n'.join(lines) + '\n')
+
+
+def grasp(args: argparse.Namespace) -> int:
+    """``moransac grasp``: one JSON answer for FRAME, or a JSON-lines service (--serve)."""
+    import logging
+    import os
+
+    from moransac_core.grasp import GraspConfig
+    from moransac_core.grasp.service import GraspService, serve
+
+    if (args.frame is None) == (not args.serve):
+        raise ConfigError('give either a FRAME file or --serve')
+    config = GraspConfig(strategy=args.strategy, cup_radius_m=args.cup_radius_m)
+    if not args.serve:
+        service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
+                               weights_path=args.weights)
+        reply = service.grasp_path(args.frame)
+        print(json.dumps(reply))
+        return 0 if reply['ok'] else 1
+    # Answers own the real stdout; anything else written there (a library's print, a native
+    # warning) goes to stderr instead, so the protocol stays one JSON object a line.
+    answers = os.fdopen(os.dup(sys.stdout.fileno()), 'w', buffering=1)
+    sys.stdout.flush()
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        stream=sys.stderr, format='moransac grasp: %(message)s')
+    service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
+                           weights_path=args.weights)
+    logging.getLogger(__name__).info('serving %s (%s); one JSON line per request',
+                                     args.method, args.strategy)
+    answered = serve(service, sys.stdin, answers.write)
+    answers.close()
+    print(f'moransac grasp: answered {answered} requests', file=sys.stderr)
+    return 0

@@ -5,7 +5,7 @@ suction pose out.
 Subscribes to ``/moransac/clusters`` and publishes, for every cloud with a target,
 ``/moransac/grasp_pose`` (PoseStamped in the cloud's frame and stamp; z axis = approach
 direction, into the surface) and ``/moransac/grasp_marker`` (an arrow along the approach).
-The rule is :func:`moransac_core.grasp.pick_suction_target`.
+The rule is :func:`moransac_core.grasp.select_grasp`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import Marker
 
-from moransac_core.grasp import GraspTargetConfig, pick_suction_target, summarize_clusters
+from moransac_core.grasp import GraspConfig, select_grasp
 from moransac_ros.conversions import ConversionError, pointcloud2_to_array
 from moransac_ros.markers import grasp_marker, pose_msg
 from moransac_ros.params import (
@@ -38,7 +38,7 @@ LOG_PERIOD_S = 5.0
 
 def grasp_planner_specs() -> list[ParamSpec]:
     """Every parameter of the node; ``config/grasp_planner.yaml`` mirrors the defaults."""
-    return specs_from_dataclass('target', GraspTargetConfig,
+    return specs_from_dataclass('target', GraspConfig,
                                 {'min_cluster_points': (3, 10_000_000),
                                  'max_tilt_deg': (0.0, 90.0), 'min_height_m': (0.0, 10.0)},
                                 read_only=True)
@@ -50,7 +50,7 @@ class GraspPlannerNode(Node):
     def __init__(self) -> None:
         super().__init__('grasp_planner')
         values = declare_parameters(self, grasp_planner_specs())
-        self._config = dataclass_from_params('target', GraspTargetConfig, values)
+        self._config = dataclass_from_params('target', GraspConfig, values)
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
         self.create_subscription(PointCloud2, CLUSTERS_TOPIC, self._on_clusters,
@@ -65,13 +65,13 @@ class GraspPlannerNode(Node):
             self.get_logger().warning(f'skipping cloud: {exc}',
                                       throttle_duration_sec=LOG_PERIOD_S)
             return
-        target = pick_suction_target(summarize_clusters(xyz, labels), self._config)
+        target = select_grasp(xyz, labels, self._config).best
         if target is None:
             self.get_logger().info('no suction target in this cloud',
                                    throttle_duration_sec=LOG_PERIOD_S)
             return
         self._pose.publish(PoseStamped(header=msg.header,
-                                       pose=pose_msg(target.position, target.rotation)))
+                                       pose=pose_msg(target.point, target.rotation)))
         self._marker.publish(grasp_marker(target, msg.header))
 
 

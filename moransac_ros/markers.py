@@ -7,7 +7,7 @@ from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from moransac_core.grasp import ClusterSet, GraspTarget, rotation_to_quaternion
+from moransac_core.grasp import ClusterSet, GraspChoice, rotation_to_quaternion
 from moransac_core.visualize import label_colors
 
 __all__ = ['NORMAL_LENGTH_M', 'grasp_marker', 'plane_markers', 'pose_msg']
@@ -61,9 +61,9 @@ def plane_markers(clusters: ClusterSet, header: Header) -> MarkerArray:
     return MarkerArray(markers=markers)
 
 
-def grasp_marker(target: GraspTarget, header: Header, length_m: float = 0.1) -> Marker:
+def grasp_marker(target: GraspChoice, header: Header, length_m: float = 0.1) -> Marker:
     """An arrow along the approach direction, ending at the suction point."""
-    tip = target.position
+    tip = target.point
     return Marker(header=header, ns='grasp', id=0, type=Marker.ARROW, action=Marker.ADD,
                   points=[_point(tip - length_m * target.approach), _point(tip)],
                   scale=Vector3(x=0.01, y=0.02, z=0.02),

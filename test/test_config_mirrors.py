@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 import yaml
 
-from moransac_core.grasp import GraspTargetConfig
+from moransac_core.grasp import GraspConfig
 from moransac_core.merge import MergeConfig
 from moransac_core.methods import METHODS
 from moransac_core.pipeline import PipelineConfig
@@ -63,4 +63,4 @@ def test_segmenter_yaml_mirrors_core_dataclasses() -> None:
 
 def test_grasp_planner_yaml_mirrors_target_config() -> None:
     params = _node_params('grasp_planner')
-    assert params['target.min_cluster_points'] == GraspTargetConfig().min_cluster_points
+    assert params['target.min_cluster_points'] == GraspConfig().min_cluster_points

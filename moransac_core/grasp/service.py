@@ -1,0 +1,103 @@
+"""
+Suction targets for frame files, one at a time or as a JSON-lines service
+(``moransac grasp FRAME.npz`` and ``moransac grasp --serve``).
+
+A request is a JSON object ``{"frame": "<path to a frame .npz>"}`` on one line; the answer is
+one line, ``{"ok": true, "point": [x, y, z], "normal": [nx, ny, nz], "cluster": k, ...}`` in
+the camera frame (metres; ``normal`` is the unit approach axis pointing from the surface
+towards the camera) or ``{"ok": false, "reason": "..."}``. A bad request gets its answer and
+the service goes on; the segmenter (and its network weights) loads once.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from moransac_core.errors import MoransacError
+from moransac_core.grasp.config import GraspConfig
+from moransac_core.grasp.select import select_grasp_in_frame
+from moransac_core.io.frames import Frame, load_frame
+from moransac_core.pipeline import PipelineConfig, segment_frame
+
+__all__ = ['GraspService', 'serve']
+
+log = logging.getLogger(__name__)
+
+
+def _rounded(values: Any) -> list[float]:
+    return [round(float(v), 6) + 0.0 for v in values]  # + 0.0: no -0.0 in the JSON
+
+
+class GraspService:
+    """A segmenter and a target rule, loaded once; :meth:`answer` serves one request."""
+
+    def __init__(self, method: str, config: GraspConfig | None = None,
+                 pipeline: PipelineConfig | None = None, seed: int = 0,
+                 weights_path: str | Path | None = None) -> None:
+        from moransac_core.methods import make_segmenter
+
+        self.method = method
+        self.config = config if config is not None else GraspConfig()
+        self.pipeline = pipeline if pipeline is not None else PipelineConfig()
+        self.segmenter = make_segmenter(method, seed=seed, weights_path=weights_path)
+
+    def grasp_frame(self, frame: Frame) -> dict[str, Any]:
+        """The answer for one loaded frame."""
+        start = time.perf_counter()
+        result = segment_frame(frame, self.segmenter, self.pipeline)
+        selection = select_grasp_in_frame(frame, result.labels, self.config)
+        seconds = round(time.perf_counter() - start, 4)
+        best = selection.best
+        if best is None:
+            return {'ok': False, 'reason': f'no suction target: {selection.reason}',
+                    'seconds': seconds}
+        return {'ok': True, 'point': _rounded(best.point), 'normal': _rounded(best.normal),
+                'cluster': best.cluster, 'score': round(best.score, 6),
+                'height_m': round(best.height_m, 6), 'strategy': self.config.strategy,
+                'method': self.method, 'seconds': seconds}
+
+    def grasp_path(self, path: str | Path) -> dict[str, Any]:
+        """The answer for a frame file; a file that cannot be read gets ``ok: false``."""
+        try:
+            frame = load_frame(path)
+        except MoransacError as exc:
+            return {'ok': False, 'reason': str(exc)}
+        return self.grasp_frame(frame)
+
+    def answer(self, line: str) -> dict[str, Any]:
+        """The answer to one request line."""
+        try:
+            request = json.loads(line)
+        except json.JSONDecodeError as exc:
+            return {'ok': False, 'reason': f'not a JSON object: {exc}'}
+        if not isinstance(request, dict) or not isinstance(request.get('frame'), str):
+            return {'ok': False, 'reason': 'a request is {"frame": "<path to a frame .npz>"}'}
+        return self.grasp_path(request['frame'])
+
+
+def serve(service: GraspService, lines: Iterable[str], write: Callable[[str], None]) -> int:
+    """
+    Answer every non-blank line of ``lines`` with one JSON line through ``write``.
+
+    Unexpected errors are logged with their traceback and answered ``ok: false``; the loop
+    ends at the end of input. Returns the number of requests answered.
+    """
+    answered = 0
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            reply = service.answer(line)
+        except Exception as exc:  # one bad frame must not end the service
+            log.error('request %d failed:\n%s', number, traceback.format_exc())
+            reply = {'ok': False, 'reason': f'internal error: {type(exc).__name__}: {exc}'}
+        write(json.dumps(reply) + '\n')
+        answered += 1
+        log.info('request %d: %s', number, 'ok' if reply['ok'] else reply['reason'])
+    return answered
