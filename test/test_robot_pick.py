@@ -1,0 +1,244 @@
+"""The pick sequence against SimRobot: order, refusal before any command, release on abort."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from moransac_core.robot import (
+    PickConfig,
+    PickController,
+    ProtectiveStopError,
+    RobotConnectionError,
+    RobotSetup,
+    RobotTimeoutError,
+    SafetyError,
+    SimFaults,
+    SimRobot,
+    VacuumError,
+    execute_pick,
+    plan_pick,
+)
+from moransac_core.robot.transforms import invert_transform, pose_to_matrix, transform_points
+
+SETUP = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False))
+OBSERVE = np.array(SETUP.pick.observe_pose)
+DOWN_CAM = np.array([0.0, 0.0, 1.0])  # the camera looks straight down at the observe pose
+
+
+def _cam(point_base: object) -> np.ndarray:
+    """A base-frame point seen from the camera at the observe pose."""
+    T_base_cam = pose_to_matrix(OBSERVE) @ SETUP.hand_eye.T_tcp_cam
+    return transform_points(invert_transform(T_base_cam), np.asarray(point_base, float))
+
+
+def _robot(**faults: object) -> SimRobot:
+    robot = SimRobot(SETUP.safety, start_pose=OBSERVE, faults=SimFaults(**faults))
+    robot.connect()
+    return robot
+
+
+def _pick(robot: SimRobot, point_base: object = (0.45, 0.0, 0.05), approach=DOWN_CAM,
+          setup: RobotSetup = SETUP):
+    return PickController(robot, setup).pick(_cam(point_base), approach, OBSERVE)
+
+
+def test_camera_geometry_of_the_test_scene() -> None:
+    # Camera 7.5 cm to the side and 10 cm above the TCP, looking down: hand-computed.
+    np.testing.assert_allclose(_cam([0.45, 0.0, 0.05]), [0.0, 0.075, 0.45], atol=1e-12)
+
+
+def test_pick_sequence_order_and_waypoints() -> None:
+    robot = _robot()
+    outcome = _pick(robot)
+    assert outcome.ok and outcome.stage == 'done' and outcome.vacuum_seen and outcome.released
+    assert robot.commands == ['connect', 'move_linear', 'move_linear', 'suction', 'move_linear',
+                              'move_linear', 'suction', 'move_linear']
+    moves = [np.array(args[0]) for name, args in robot.log if name == 'move_linear']
+    names = [w.name for w in outcome.plan.waypoints]
+    assert names == ['pre_grasp', 'contact', 'lift', 'place', 'observe']
+    for move, waypoint in zip(moves, outcome.plan.waypoints, strict=True):
+        np.testing.assert_allclose(move, waypoint.pose)
+    # Pre-grasp 10 cm above, contact 5 mm into the surface, lift 10 cm up from contact.
+    np.testing.assert_allclose([m[2] for m in moves[:3]], [0.15, 0.045, 0.145], atol=1e-12)
+    np.testing.assert_allclose(moves[0][:2], [0.45, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pose_to_matrix(moves[1])[:3, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(moves[3], SETUP.pick.place_pose)
+    np.testing.assert_allclose(moves[4], SETUP.pick.observe_pose)
+    assert [args for name, args in robot.log if name == 'suction'] == [(True,), (False,)]
+    speeds = [args[1] for name, args in robot.log if name == 'move_linear']
+    assert speeds == [0.2, 0.03, 0.1, 0.2, 0.2]
+    assert not robot.suction_on
+
+
+def test_tilted_approach_keeps_the_capture_yaw() -> None:
+    tilt = np.array([0.0, np.sin(0.3), np.cos(0.3)])  # 17 degrees, in the camera frame
+    plan = plan_pick(_cam([0.45, 0.0, 0.05]), tilt, OBSERVE, SETUP)
+    R = pose_to_matrix(plan.waypoint('contact').pose)[:3, :3]
+    np.testing.assert_allclose(R[:, 2], plan.approach_base, atol=1e-12)
+    assert R[:, 0] @ pose_to_matrix(OBSERVE)[:3, 0] > 0.99
+
+
+@pytest.mark.parametrize('point, approach, refused', [
+    ((0.90, 0.0, 0.05), DOWN_CAM, 'pre_grasp: x = 0.9000 m is 0.2500 m above the workspace'),
+    ((0.45, -0.55, 0.05), DOWN_CAM, 'pre_grasp: y = -0.5500 m'),
+    ((0.45, 0.0, 0.008), DOWN_CAM, 'contact: z = 0.0030 m is 0.0020 m below the lowest'),
+    ((0.45, 0.0, -0.02), DOWN_CAM, 'contact: z = -0.0250 m is 0.0250 m below the workspace'),
+    ((0.45, 0.0, 0.40), DOWN_CAM, 'pre_grasp: z = 0.5000 m is 0.0500 m above'),
+    # Tilted 40 degrees: pre-grasp and contact fit under the ceiling, the lift does not.
+    ((0.45, 0.0, 0.36), [0.0, np.sin(0.7), np.cos(0.7)], 'lift: z = 0.456'),
+    ((0.45, 0.0, 0.05), [0.0, 1.0, 0.2], 'pre_grasp: tool tilted'),
+    ((0.45, 0.0, 0.05), [0.0, 0.0, 0.0], 'approach direction is zero'),
+])
+def test_target_refused_before_any_command(point, approach, refused: str) -> None:
+    robot = _robot()
+    outcome = _pick(robot, point, np.asarray(approach, float))
+    assert not outcome.ok and outcome.stage == 'plan' and outcome.plan is None
+    assert isinstance(outcome.error, SafetyError) and refused in outcome.reason
+    assert robot.commands == ['connect']
+    with pytest.raises(SafetyError, match=refused.split(':')[0]):
+        plan_pick(_cam(point), np.asarray(approach, float), OBSERVE, SETUP)
+
+
+def test_pick_refused_when_the_arm_moved_since_capture() -> None:
+    robot = _robot()
+    robot.pose = OBSERVE + np.array([0.05, 0, 0, 0, 0, 0])
+    outcome = _pick(robot)
+    assert 'moved 0.0500 m since the capture' in outcome.reason
+    assert robot.commands == ['connect']
+
+
+def test_too_fast_or_outside_moves_are_refused_by_the_robot_itself() -> None:
+    robot = _robot()
+    with pytest.raises(SafetyError, match=r'speed 0\.5 m/s is 0\.25 m/s over the cap'):
+        robot.move_linear(OBSERVE, 0.5, 0.5)
+    with pytest.raises(SafetyError, match=r'acceleration 3\.0 m/s'):
+        robot.move_linear(OBSERVE, 0.1, 3.0)
+    with pytest.raises(SafetyError, match='below the lowest allowed height'):
+        robot.move_linear([0.45, 0.0, 0.001, np.pi, 0, 0], 0.1, 0.5)
+    assert robot.commands == ['connect']
+
+
+def _tail(robot: SimRobot, start: int) -> list[tuple[str, tuple]]:
+    return [(name, args if name == 'suction' else ()) for name, args in robot.log[start:]]
+
+
+MOVE, STOP, CONNECT = ('move_linear', ()), ('stop', ()), ('connect', ())
+ON, OFF = ('suction', (True,)), ('suction', (False,))
+
+
+@pytest.mark.parametrize('faults, stage, error, tail', [
+    # Never gripped: stop, release, back out along the approach, to the observe pose.
+    ({'vacuum_never': True}, 'vacuum', VacuumError, [ON, STOP, OFF, MOVE, MOVE]),
+    # Lost while lifting (the lift takes 1.2 s): stop, release over the table, observe.
+    ({'vacuum_lost_after_s': 0.5}, 'lift', VacuumError, [ON, MOVE, STOP, OFF, MOVE]),
+    # Lost on the way to the place pose.
+    ({'vacuum_lost_after_s': 1.5}, 'place', VacuumError, [ON, MOVE, MOVE, STOP, OFF, MOVE]),
+    # Protective stop during the lift: release, do not move again.
+    ({'protective_stop_on_move': 3}, 'lift', ProtectiveStopError, [ON, MOVE, STOP, OFF]),
+    # Link dropped mid-lift: stop cannot be sent, reconnect, release.
+    ({'drop_on_move': 3}, 'lift', RobotConnectionError, [ON, MOVE, CONNECT, OFF]),
+    # Server silent during the move to the place pose.
+    ({'hang_on_move': 4}, 'place', RobotTimeoutError, [ON, MOVE, MOVE, CONNECT, OFF]),
+    # Link dropped right after suction on (the vacuum read fails).
+    ({'drop_after_commands': 3}, 'vacuum', RobotConnectionError, [ON, CONNECT, OFF]),
+])
+def test_suction_released_on_every_abort(faults, stage: str, error: type,
+                                         tail: list) -> None:
+    robot = _robot(**faults)
+    outcome = _pick(robot)
+    assert not outcome.ok and outcome.stage == stage and isinstance(outcome.error, error)
+    assert outcome.released and not robot.suction_on
+    start = robot.commands.index('suction')
+    assert _tail(robot, start) == tail
+    assert robot.commands[:start] == ['connect', 'move_linear', 'move_linear']
+    assert outcome.reason and '\n' not in outcome.reason
+
+
+def test_retreat_after_vacuum_never_goes_back_out_then_to_observe() -> None:
+    robot = _robot(vacuum_never=True)
+    outcome = _pick(robot)
+    assert 'vacuum not reached within 1.5 s' in outcome.reason and not outcome.vacuum_seen
+    retreat = [np.array(args[0]) for name, args in robot.log[-2:]]
+    np.testing.assert_allclose(retreat[0], outcome.plan.waypoint('pre_grasp').pose)
+    np.testing.assert_allclose(retreat[1], SETUP.pick.observe_pose)
+    assert robot.log[-2][1][1] == SETUP.pick.approach_speed_m_s
+    np.testing.assert_allclose(robot.pose, OBSERVE)
+
+
+def test_no_retreat_when_disabled() -> None:
+    setup = replace(SETUP, pick=replace(SETUP.pick, retreat_on_vacuum_failure=False))
+    robot = _robot(vacuum_never=True)
+    outcome = _pick(robot, setup=setup)
+    assert robot.commands[-3:] == ['suction', 'stop', 'suction'] and outcome.released
+
+
+def test_release_failure_is_reported_loudly() -> None:
+    robot = _robot(drop_on_move=3)
+
+    def refuse() -> None:
+        raise RobotConnectionError('sim: connection refused')
+
+    robot.connect = refuse  # every reconnect fails
+    outcome = _pick(robot)
+    assert not outcome.released and robot.suction_on
+    assert 'SUCTION MAY STILL BE ON' in outcome.reason and 'failed 3 time(s)' in outcome.reason
+
+
+def test_interrupt_releases_then_propagates() -> None:
+    robot = _robot()
+    calls = {'n': 0}
+
+    def interrupted() -> bool:
+        calls['n'] += 1
+        raise KeyboardInterrupt
+
+    robot.vacuum_ok = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        _pick(robot)
+    assert robot.commands[-3:] == ['suction', 'stop', 'suction'] and not robot.suction_on
+
+
+def test_dry_run_plans_and_never_commands() -> None:
+    robot = _robot()
+    outcome = PickController(robot, SETUP, dry_run=True).pick(_cam([0.45, 0, 0.05]), DOWN_CAM,
+                                                             OBSERVE)
+    assert outcome.ok and outcome.dry_run and outcome.stage == 'plan'
+    assert outcome.plan.waypoints[0].name == 'pre_grasp'
+    assert robot.commands == ['connect']
+    # The default setup is a dry run.
+    outcome = execute_pick(robot, _cam([0.45, 0, 0.05]), DOWN_CAM, OBSERVE, RobotSetup())
+    assert outcome.dry_run and robot.commands == ['connect']
+    assert PickController(robot, RobotSetup()).observe().tolist() == OBSERVE.tolist()
+    assert robot.commands == ['connect']
+
+
+def test_dry_run_still_refuses_bad_targets() -> None:
+    outcome = PickController(_robot(), SETUP, dry_run=True).pick(_cam([0.9, 0, 0.05]),
+                                                                DOWN_CAM, OBSERVE)
+    assert not outcome.ok and isinstance(outcome.error, SafetyError)
+
+
+def test_observe_moves_to_the_observe_pose() -> None:
+    robot = SimRobot(SETUP.safety, start_pose=SETUP.pick.place_pose)
+    robot.connect()
+    pose = PickController(robot, SETUP).observe()
+    np.testing.assert_allclose(pose, SETUP.pick.observe_pose)
+    assert robot.commands == ['connect', 'move_linear']
+
+
+def test_object_predicate_decides_the_grip() -> None:
+    robot = SimRobot(SETUP.safety, start_pose=OBSERVE, object_present=lambda pose: pose[2] < 0.1)
+    robot.connect()
+    assert _pick(robot).ok
+    robot = SimRobot(SETUP.safety, start_pose=OBSERVE, object_present=lambda pose: pose[0] > 0.6)
+    robot.connect()
+    assert 'vacuum not reached' in _pick(robot).reason
+
+
+def test_pick_config_push_depth_zero_touches_the_surface() -> None:
+    setup = replace(SETUP, pick=PickConfig(push_depth_m=0.0))
+    plan = plan_pick(_cam([0.45, 0, 0.05]), DOWN_CAM, OBSERVE, setup)
+    assert plan.waypoint('contact').pose[2] == pytest.approx(0.05)

@@ -1,0 +1,391 @@
+"""UrRtdeRobot against fake rtde_control / rtde_receive / rtde_io modules (no network)."""
+
+# The fakes mirror ur_rtde's camelCase method names.
+# ruff: noqa: N802
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+import threading
+import time
+import types
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from moransac_core.robot import (
+    DriverMissingError,
+    PickController,
+    ProtectiveStopError,
+    RobotConfig,
+    RobotConnectionError,
+    RobotError,
+    RobotSetup,
+    RobotTimeoutError,
+    SafetyError,
+    UrRtdeRobot,
+    make_robot,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+OBSERVE = list(RobotSetup().pick.observe_pose)
+DOWN = (np.pi, 0.0, 0.0)
+
+
+class Rig:
+    """Shared state of the fake controller: what was called, and how it misbehaves."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple]] = []
+        self.made: list[object] = []
+        self.release = threading.Event()  # hung calls wait on this
+        self.hang: set[str] = set()       # class or method names that never answer
+        self.fail: set[str] = set()       # names that raise RuntimeError
+        self.move_result = True
+        self.connected = True
+        self.safety_bits = 1              # normal mode
+        self.input_bits = 0
+        self.analog = [0.0, 0.0]
+        self.pose = list(OBSERVE)
+
+    def enter(self, name: str, *args: object) -> None:
+        self.calls.append((name, args))
+        if name in self.hang:
+            self.release.wait(10)
+        if name in self.fail:
+            raise RuntimeError(f'{name}: fake failure')
+
+    def names(self) -> list[str]:
+        return [name for name, _ in self.calls]
+
+
+def _modules(rig: Rig) -> dict[str, types.ModuleType]:
+    class Base:
+        kind = ''
+
+        def __init__(self, *args: object) -> None:
+            rig.enter(self.kind, *args)
+            self.up = True
+            rig.made.append(self)
+
+        def isConnected(self) -> bool:
+            return self.up and rig.connected
+
+        def disconnect(self) -> None:
+            rig.calls.append((f'{self.kind}.disconnect', ()))
+            self.up = False
+
+    class Control(Base):
+        kind = 'RTDEControlInterface'
+        FLAG_UPLOAD_SCRIPT = 1
+        FLAG_USE_EXT_UR_CAP = 4
+
+        def moveL(self, pose, speed, accel, asynchronous):
+            rig.enter('moveL', pose, speed, accel, asynchronous)
+            rig.pose = list(pose)
+            return rig.move_result
+
+        def stopL(self, accel):
+            rig.enter('stopL', accel)
+
+    class Receive(Base):
+        kind = 'RTDEReceiveInterface'
+
+        def getActualTCPPose(self):
+            rig.enter('getActualTCPPose')
+            return list(rig.pose)
+
+        def getActualDigitalInputBits(self):
+            return rig.input_bits
+
+        def getStandardAnalogInput0(self):
+            return rig.analog[0]
+
+        def getStandardAnalogInput1(self):
+            return rig.analog[1]
+
+        def getSafetyStatusBits(self):
+            return rig.safety_bits
+
+        def isProtectiveStopped(self):
+            return bool(rig.safety_bits >> 2 & 1)
+
+    class IO(Base):
+        kind = 'RTDEIOInterface'
+
+        def setStandardDigitalOut(self, index, level):
+            rig.enter('setStandardDigitalOut', index, level)
+            return True
+
+        def setToolDigitalOut(self, index, level):
+            rig.enter('setToolDigitalOut', index, level)
+            return True
+
+    out = {}
+    for name, attr, cls in (('rtde_control', 'RTDEControlInterface', Control),
+                            ('rtde_receive', 'RTDEReceiveInterface', Receive),
+                            ('rtde_io', 'RTDEIOInterface', IO)):
+        module = types.ModuleType(name)
+        setattr(module, attr, cls)
+        out[name] = module
+    return out
+
+
+@pytest.fixture
+def rig(monkeypatch: pytest.MonkeyPatch):
+    rig = Rig()
+    for name, module in _modules(rig).items():
+        monkeypatch.setitem(sys.modules, name, module)
+    yield rig
+    rig.release.set()  # let hung fake calls finish
+
+
+def _robot(**driver: object) -> UrRtdeRobot:
+    config = RobotConfig(backend='ur_rtde', ip='10.0.0.9', dry_run=False, connect_timeout_s=0.3,
+                         io_timeout_s=0.3, retry_delay_s=0.0, connect_retries=0)
+    return UrRtdeRobot(replace(config, **driver))
+
+
+def test_import_does_not_load_ur_rtde() -> None:
+    code = ('import sys, moransac_core.robot; '
+            "print(sorted(m for m in sys.modules if m.startswith('rtde')))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.strip()
+    assert out == '[]'
+
+
+def test_missing_ur_rtde_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, 'rtde_control', None)
+    with pytest.raises(DriverMissingError, match='pip install ur_rtde'):
+        _robot().connect()
+
+
+def test_connect_opens_all_three_and_close_disconnects(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    assert robot.is_connected and robot.is_live
+    assert rig.calls[:3] == [('RTDEReceiveInterface', ('10.0.0.9', 125.0)),
+                             ('RTDEControlInterface', ('10.0.0.9', 125.0)),
+                             ('RTDEIOInterface', ('10.0.0.9',))]
+    robot.close()
+    assert sorted(rig.names()[3:]) == ['RTDEControlInterface.disconnect',
+                                       'RTDEIOInterface.disconnect',
+                                       'RTDEReceiveInterface.disconnect']
+    assert not robot.is_connected and not robot.is_live
+
+
+def test_external_control_urcap_flags(rig: Rig) -> None:
+    _robot(use_external_control_urcap=True, ur_cap_port=50010).connect()
+    assert ('RTDEControlInterface', ('10.0.0.9', 125.0, 4, 50010)) in rig.calls
+
+
+def test_hanging_constructor_times_out_within_the_bound(rig: Rig) -> None:
+    rig.hang.add('RTDEReceiveInterface')
+    robot = _robot(connect_retries=1)
+    start = time.monotonic()
+    with pytest.raises(RobotTimeoutError) as caught:
+        robot.connect()
+    elapsed = time.monotonic() - start
+    assert elapsed < 2 * 0.3 + 0.5, elapsed
+    assert 'after 2 attempt(s)' in str(caught.value) and 'within 0.3 s' in str(caught.value)
+    assert rig.names().count('RTDEReceiveInterface') == 2
+    rig.hang.clear()
+    rig.release.set()  # the listener answers late: the late interface is disconnected
+    deadline = time.monotonic() + 2
+    while rig.names().count('RTDEReceiveInterface.disconnect') < 2 and \
+            time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert rig.names().count('RTDEReceiveInterface.disconnect') == 2
+    robot.connect()  # and a later connect works
+    assert robot.is_connected
+
+
+def test_failing_constructor_is_a_connection_error_after_retries(rig: Rig) -> None:
+    rig.fail.add('RTDEControlInterface')
+    with pytest.raises(RobotConnectionError, match='after 3 attempt') as caught:
+        _robot(connect_retries=2).connect()
+    assert not isinstance(caught.value, RobotTimeoutError)
+    assert 'RTDEControlInterface(10.0.0.9): RTDEControlInterface: fake failure' in \
+        str(caught.value)
+    assert rig.names().count('RTDEControlInterface') == 3
+
+
+def test_move_sends_movel_blocking_with_the_checked_values(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    target = [0.45, 0.1, 0.2, *DOWN]
+    robot.move_linear(target, 0.1, 0.5)
+    assert ('moveL', (target, 0.1, 0.5, False)) in rig.calls
+    np.testing.assert_allclose(robot.tcp_pose(), target)
+
+
+@pytest.mark.parametrize('pose, speed, accel, message', [
+    ([0.9, 0.0, 0.2, *DOWN], 0.1, 0.5, 'x = 0.9000 m'),
+    ([0.45, 0.0, 0.001, *DOWN], 0.1, 0.5, 'below the lowest allowed height'),
+    ([0.45, 0.0, 0.2, *DOWN], 0.3, 0.5, 'speed 0.3 m/s is 0.05 m/s over the cap'),
+    ([0.45, 0.0, 0.2, *DOWN], 0.1, 1.5, 'acceleration 1.5'),
+])
+def test_refused_moves_send_nothing(rig: Rig, pose, speed, accel, message: str) -> None:
+    robot = _robot()
+    robot.connect()
+    with pytest.raises(SafetyError, match=message):
+        robot.move_linear(pose, speed, accel)
+    assert 'moveL' not in rig.names() and 'getActualTCPPose' not in rig.names()
+
+
+def test_protective_stop_before_and_during_a_move(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    rig.safety_bits = 1 | 1 << 2
+    with pytest.raises(ProtectiveStopError, match='protective stop; clear it'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    assert 'moveL' not in rig.names()
+    rig.safety_bits, rig.move_result = 1, False
+
+    def stop_during_move(pose, speed, accel, asynchronous):
+        rig.safety_bits = 1 | 1 << 2
+        return False
+
+    rig.made[1].moveL = stop_during_move
+    with pytest.raises(ProtectiveStopError):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    rig.safety_bits = 1 | 1 << 7
+    with pytest.raises(ProtectiveStopError, match='emergency stopped'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+
+
+def test_lost_link_during_a_move_and_reconnect(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    rig.move_result, rig.connected = False, False
+    with pytest.raises(RobotConnectionError, match=r'connection to 10\.0\.0\.9 was lost'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    rig.move_result, rig.connected = True, True
+    with pytest.raises(RobotConnectionError, match='broken; reconnect'):
+        robot.suction(False)
+    robot.reconnect()
+    robot.suction(False)
+    assert rig.calls[-1] == ('setStandardDigitalOut', (0, False))
+
+
+def test_controller_refusal_is_a_robot_error(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    rig.move_result = False
+    with pytest.raises(RobotError, match='moveL failed') as caught:
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    assert type(caught.value) is RobotError
+
+
+def test_silent_server_during_a_move_times_out(rig: Rig) -> None:
+    robot = _robot(move_timeout_margin_s=0.2)
+    robot.connect()
+    rig.hang.add('moveL')
+    start = time.monotonic()
+    with pytest.raises(RobotTimeoutError, match='moveL: no answer'):
+        robot.move_linear([0.45, 0.0, 0.39, *DOWN], 0.1, 0.5)  # ~0.3 s estimated
+    assert time.monotonic() - start < 1.5
+    assert not robot.is_connected
+    rig.hang.clear()
+    rig.release.set()
+    robot.reconnect()
+    assert robot.is_connected
+
+
+@pytest.mark.parametrize('driver, call', [
+    ({}, ('setStandardDigitalOut', (0, True))),
+    ({'suction_output_index': 3, 'suction_active_high': False},
+     ('setStandardDigitalOut', (3, False))),
+    ({'suction_output': 'tool', 'suction_output_index': 1}, ('setToolDigitalOut', (1, True))),
+])
+def test_suction_output_wiring(rig: Rig, driver: dict, call: tuple) -> None:
+    robot = _robot(**driver)
+    robot.connect()
+    robot.suction(True)
+    assert rig.calls[-1] == call
+
+
+def test_vacuum_input_wiring(rig: Rig) -> None:
+    robot = _robot(vacuum_input_index=17)
+    robot.connect()
+    assert not robot.vacuum_ok()
+    rig.input_bits = 1 << 17
+    assert robot.vacuum_ok()
+    robot = _robot(vacuum_input_index=17, vacuum_active_high=False)
+    robot.connect()
+    assert not robot.vacuum_ok()
+    robot = _robot(vacuum_input='analog', vacuum_input_index=1, vacuum_threshold=4.0)
+    robot.connect()
+    rig.analog = [9.0, 3.9]
+    assert not robot.vacuum_ok()
+    rig.analog = [0.0, 4.0]
+    assert robot.vacuum_ok()
+    robot = _robot(vacuum_input='analog', vacuum_threshold=1.0, vacuum_active_high=False)
+    robot.connect()
+    assert robot.vacuum_ok()  # 0 V: a pressure switch that drops when sealed
+
+
+def test_stop_sends_stopl(rig: Rig) -> None:
+    robot = _robot(stop_accel_m_s2=3.0)
+    robot.connect()
+    robot.stop()
+    assert rig.calls[-1] == ('stopL', (3.0,))
+
+
+def test_dry_run_opens_receive_only_and_sends_nothing(rig: Rig) -> None:
+    robot = _robot(dry_run=True)
+    robot.connect()
+    assert robot.is_connected and not robot.is_live
+    assert [type(i).__name__ for i in rig.made] == ['Receive']
+    robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    robot.suction(True)
+    robot.stop()
+    with pytest.raises(SafetyError):  # still checked
+        robot.move_linear([0.9, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    np.testing.assert_allclose(robot.tcp_pose(), OBSERVE)  # reading is fine
+    assert not any(n in rig.names() for n in ('moveL', 'stopL', 'setStandardDigitalOut'))
+    assert [name for name, _ in robot.dry_run_log] == ['move_linear', 'suction', 'stop']
+
+
+def test_dry_run_pick_against_ur_rtde_never_moves(rig: Rig) -> None:
+    rig.input_bits = 1  # the vacuum sensor reads sealed
+    setup = RobotSetup(driver=RobotConfig(backend='ur_rtde', connect_timeout_s=0.3))
+    robot = make_robot(setup)
+    assert isinstance(robot, UrRtdeRobot) and robot.dry_run
+    robot.connect()
+    point_cam, approach_cam = [0.0, 0.075, 0.45], [0.0, 0.0, 1.0]
+    # Even a controller told to run sends nothing through a dry-run robot.
+    outcome = PickController(robot, setup, dry_run=False).pick(point_cam, approach_cam, OBSERVE)
+    assert outcome.ok
+    assert [name for name, _ in robot.dry_run_log] == [
+        'move_linear', 'move_linear', 'suction', 'move_linear', 'move_linear', 'suction',
+        'move_linear']
+    assert not any(n in rig.names() for n in ('RTDEControlInterface', 'RTDEIOInterface',
+                                              'moveL', 'setStandardDigitalOut'))
+
+
+def test_live_pick_refused_with_the_placeholder_hand_eye(rig: Rig) -> None:
+    setup = RobotSetup(driver=RobotConfig(backend='ur_rtde', dry_run=False,
+                                          connect_timeout_s=0.3))
+    robot = make_robot(setup)
+    robot.connect()
+    outcome = PickController(robot, setup).pick([0.0, 0.075, 0.45], [0, 0, 1.0], OBSERVE)
+    assert not outcome.ok and 'hand_eye.calibrated is false' in outcome.reason
+    assert 'moveL' not in rig.names() and 'setStandardDigitalOut' not in rig.names()
+
+
+def test_hardware_script_without_motion_only_reads(rig: Rig,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    spec = importlib.util.spec_from_file_location('ur5_hardware_check',
+                                                  ROOT / 'scripts' / 'ur5_hardware_check.py')
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(['--ip', '10.0.0.9', '--config', str(ROOT / 'config' / 'robot.yaml')]) \
+        == 0
+    out = capsys.readouterr().out
+    assert 'TCP pose' in out and 'vacuum' in out and 'motion not enabled' in out
+    assert [type(i).__name__ for i in rig.made] == ['Receive']
