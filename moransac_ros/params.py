@@ -42,8 +42,8 @@ class ParamSpec:
     Attributes
     ----------
     name : dotted parameter name, e.g. ``pipeline.num_points``.
-    default : bool, int, float, str or list of str (``[]``: a string array); fixes the
-        parameter's type.
+    default : bool, int, float, str, list of str (``[]``: a string array) or tuple of floats
+        (a double array, e.g. a pose); fixes the parameter's type.
     description : one line for ``ros2 param describe``.
     low, high : inclusive range of an int or float parameter (None: unbounded).
     choices : allowed values of a str parameter (listed in the description).
@@ -134,6 +134,10 @@ def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]
             parameter = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
                                                descriptor(spec))
             values[spec.name] = list(parameter.value or [])
+        elif isinstance(spec.default, tuple):  # a double array; given back as a tuple
+            parameter = node.declare_parameter(
+                spec.name, [float(v) for v in spec.default], descriptor(spec))
+            values[spec.name] = tuple(float(v) for v in parameter.value)
         else:
             parameter = node.declare_parameter(spec.name, spec.default, descriptor(spec))
             values[spec.name] = parameter.value
