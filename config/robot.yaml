@@ -27,14 +27,14 @@ robot:
     stop_accel_m_s2: 4.0
   safety:                         # base frame
     workspace_min_m: [0.25, -0.4, 0.0]
-    workspace_max_m: [0.65, 0.4, 0.45]
+    workspace_max_m: [0.65, 0.4, 0.4]
     table_z_m: 0.0                # the table top (the base stands on it)
     min_height_above_table_m: 0.005
     max_speed_m_s: 0.25
     max_accel_m_s2: 1.2
     max_tool_tilt_deg: 45.0       # from straight down
   pick:
-    observe_pose: [0.45, 0.0, 0.4, 3.141592653589793, 0.0, 0.0]
+    observe_pose: [0.4, 0.0, 0.35, 3.141592653589793, 0.0, 0.0]
     place_pose: [0.3, -0.32, 0.2, 3.141592653589793, 0.0, 0.0]
     pre_grasp_offset_m: 0.1       # back from the target along the approach
     push_depth_m: 0.005           # past the surface, compressing the cup

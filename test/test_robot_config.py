@@ -71,7 +71,7 @@ def test_lists_become_float_tuples_and_round_trip() -> None:
      'pick.move_speed_m_s: speed 0.5 m/s is 0.25 m/s over the cap'),
     (lambda: RobotSetup(pick=PickConfig(accel_m_s2=2.0)), 'acceleration 2.0 m/s^2'),
     (lambda: RobotSetup(pick=PickConfig(observe_pose=(0.45, 0, 0.6, 3.14159, 0, 0))),
-     'pick.observe_pose: z = 0.6000 m is 0.1500 m above the workspace maximum'),
+     'pick.observe_pose: z = 0.6000 m is 0.2000 m above the workspace maximum'),
     (lambda: RobotSetup(pick=PickConfig(place_pose=(0.3, -0.3, 0.2, 0, 0, 0))),
      'pick.place_pose: tool tilted 180.0 deg'),
 ])

@@ -47,7 +47,7 @@ def _pick(robot: SimRobot, point_base: object = (0.45, 0.0, 0.05), approach=DOWN
 
 def test_camera_geometry_of_the_test_scene() -> None:
     # Camera 7.5 cm to the side and 10 cm above the TCP, looking down: hand-computed.
-    np.testing.assert_allclose(_cam([0.45, 0.0, 0.05]), [0.0, 0.075, 0.45], atol=1e-12)
+    np.testing.assert_allclose(_cam([0.45, 0.0, 0.05]), [0.05, 0.075, 0.40], atol=1e-12)
 
 
 def test_pick_sequence_order_and_waypoints() -> None:
@@ -86,9 +86,9 @@ def test_tilted_approach_keeps_the_capture_yaw() -> None:
     ((0.45, -0.55, 0.05), DOWN_CAM, 'pre_grasp: y = -0.5500 m'),
     ((0.45, 0.0, 0.008), DOWN_CAM, 'contact: z = 0.0030 m is 0.0020 m below the lowest'),
     ((0.45, 0.0, -0.02), DOWN_CAM, 'contact: z = -0.0250 m is 0.0250 m below the workspace'),
-    ((0.45, 0.0, 0.40), DOWN_CAM, 'pre_grasp: z = 0.5000 m is 0.0500 m above'),
+    ((0.45, 0.0, 0.35), DOWN_CAM, 'pre_grasp: z = 0.4500 m is 0.0500 m above'),
     # Tilted 40 degrees: pre-grasp and contact fit under the ceiling, the lift does not.
-    ((0.45, 0.0, 0.36), [0.0, np.sin(0.7), np.cos(0.7)], 'lift: z = 0.456'),
+    ((0.45, 0.0, 0.31), [0.0, np.sin(0.7), np.cos(0.7)], 'lift: z = 0.406'),
     ((0.45, 0.0, 0.05), [0.0, 1.0, 0.2], 'pre_grasp: tool tilted'),
     ((0.45, 0.0, 0.05), [0.0, 0.0, 0.0], 'approach direction is zero'),
 ])

@@ -23,12 +23,12 @@ DOWN = (np.pi, 0.0, 0.0)
 def test_moves_take_their_trapezoid_time_on_the_fake_clock() -> None:
     robot = SimRobot()
     robot.connect()
-    robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)  # 0.2 m: 2 s cruise + 0.2 s ramps
+    robot.move_linear([0.40, 0.0, 0.15, *DOWN], 0.1, 0.5)  # 0.2 m: 2 s cruise + 0.2 s ramps
     assert robot.clock.now() == pytest.approx(2.2)
     assert move_duration_s(np.zeros(6), np.r_[0.01, 0, 0, 0, 0, 0], 0.1, 0.5) == \
         pytest.approx(2 * np.sqrt(0.01 / 0.5))  # too short to reach the speed
-    np.testing.assert_allclose(robot.tcp_pose(), [0.45, 0.0, 0.2, *DOWN])
-    assert robot.log[-1] == ('move_linear', ((0.45, 0.0, 0.2, *DOWN), 0.1, 0.5))
+    np.testing.assert_allclose(robot.tcp_pose(), [0.40, 0.0, 0.15, *DOWN])
+    assert robot.log[-1] == ('move_linear', ((0.40, 0.0, 0.15, *DOWN), 0.1, 0.5))
 
 
 def test_vacuum_rises_after_suction_on_and_drops_when_lost() -> None:
@@ -59,16 +59,16 @@ def test_connect_faults_then_success() -> None:
 def test_protective_stop_persists_until_cleared() -> None:
     robot = SimRobot(faults=SimFaults(protective_stop_on_move=1))
     robot.connect()
-    target = [0.45, 0.0, 0.2, *DOWN]
+    target = [0.40, 0.0, 0.15, *DOWN]
     with pytest.raises(ProtectiveStopError):
         robot.move_linear(target, 0.1, 0.5)
-    assert robot.tcp_pose()[2] == pytest.approx(0.3)  # stopped halfway
+    assert robot.tcp_pose()[2] == pytest.approx(0.25)  # stopped halfway
     with pytest.raises(ProtectiveStopError, match='clear it'):
         robot.move_linear(target, 0.1, 0.5)
     robot.suction(False)  # outputs still work
     robot.clear_protective_stop()
     robot.move_linear(target, 0.1, 0.5)
-    assert robot.tcp_pose()[2] == pytest.approx(0.2)
+    assert robot.tcp_pose()[2] == pytest.approx(0.15)
 
 
 def test_dropped_link_refuses_everything_until_reconnect() -> None:

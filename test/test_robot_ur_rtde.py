@@ -287,7 +287,7 @@ def test_silent_server_during_a_move_times_out(rig: Rig) -> None:
     rig.hang.add('moveL')
     start = time.monotonic()
     with pytest.raises(RobotTimeoutError, match='moveL: no answer'):
-        robot.move_linear([0.45, 0.0, 0.39, *DOWN], 0.1, 0.5)  # ~0.3 s estimated
+        robot.move_linear([0.40, 0.0, 0.34, *DOWN], 0.1, 0.5)  # ~0.3 s estimated
     assert time.monotonic() - start < 1.5
     assert not robot.is_connected
     rig.hang.clear()
@@ -357,7 +357,7 @@ def test_dry_run_pick_against_ur_rtde_never_moves(rig: Rig) -> None:
     robot = make_robot(setup)
     assert isinstance(robot, UrRtdeRobot) and robot.dry_run
     robot.connect()
-    point_cam, approach_cam = [0.0, 0.075, 0.45], [0.0, 0.0, 1.0]
+    point_cam, approach_cam = [0.0, 0.075, 0.30], [0.0, 0.0, 1.0]  # 15 cm above the table
     # Even a controller told to run sends nothing through a dry-run robot.
     outcome = PickController(robot, setup, dry_run=False).pick(point_cam, approach_cam, OBSERVE)
     assert outcome.ok
@@ -373,7 +373,7 @@ def test_live_pick_refused_with_the_placeholder_hand_eye(rig: Rig) -> None:
                                           connect_timeout_s=0.3))
     robot = make_robot(setup)
     robot.connect()
-    outcome = PickController(robot, setup).pick([0.0, 0.075, 0.45], [0, 0, 1.0], OBSERVE)
+    outcome = PickController(robot, setup).pick([0.0, 0.075, 0.30], [0, 0, 1.0], OBSERVE)
     assert not outcome.ok and 'hand_eye.calibrated is false' in outcome.reason
     assert 'moveL' not in rig.names() and 'setStandardDigitalOut' not in rig.names()
 

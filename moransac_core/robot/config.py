@@ -12,7 +12,7 @@ other (the observe and place poses lie inside the workspace, the pick's speeds u
     robot:
       driver: {backend: sim, ip: 192.168.1.10, dry_run: true, ...}      # RobotConfig
       safety: {workspace_min_m: [0.25, -0.4, 0.0], ...}                  # SafetyConfig
-      pick: {observe_pose: [0.45, 0.0, 0.4, 3.14159..., 0.0, 0.0], ...}  # PickConfig
+      pick: {observe_pose: [0.4, 0.0, 0.35, 3.14159..., 0.0, 0.0], ...}   # PickConfig
       hand_eye: {translation_m: [...], quaternion_xyzw: [...], calibrated: false}  # HandEye
 """
 
@@ -181,7 +181,7 @@ class SafetyConfig:
     """
 
     workspace_min_m: tuple[float, ...] = (0.25, -0.40, 0.0)
-    workspace_max_m: tuple[float, ...] = (0.65, 0.40, 0.45)
+    workspace_max_m: tuple[float, ...] = (0.65, 0.40, 0.40)
     table_z_m: float = 0.0
     min_height_above_table_m: float = 0.005
     max_speed_m_s: float = 0.25
@@ -231,7 +231,7 @@ class PickConfig:
 
     """
 
-    observe_pose: tuple[float, ...] = (0.45, 0.0, 0.40, *_LOOK_DOWN)
+    observe_pose: tuple[float, ...] = (0.40, 0.0, 0.35, *_LOOK_DOWN)
     place_pose: tuple[float, ...] = (0.30, -0.32, 0.20, *_LOOK_DOWN)
     pre_grasp_offset_m: float = 0.10
     push_depth_m: float = 0.005
