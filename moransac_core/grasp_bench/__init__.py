@@ -1,0 +1,3 @@
+"""
+The simulated suction grasp benchmark (the paper's Tables II and III), ``moransac grasp-bench``.
+"""

@@ -1,0 +1,149 @@
+"""``moransac grasp-bench``: its options and the work behind it."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from moransac_core.errors import ConfigError
+
+__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'NORMAL_STD', 'add_arguments', 'build_rows',
+           'run']
+
+NORMAL_STD = 'suctionnet-normal-std'
+"""SuctionNet-1Billion's training-free baseline (``normal_std.py``); it has no strategy."""
+
+GROUND_TRUTH = 'ground-truth'
+"""Perfect segments from the renderer's labels: the upper bound of each strategy."""
+
+DEFAULT_METHODS = ('mo-ransac', 'ransac', 'gc-ransac', 'magsac', 'magsac++', 'ops',
+                   'o3d-patches', NORMAL_STD)
+EXTRA_METHODS = (GROUND_TRUTH,)
+"""Accepted by ``--methods`` but not run by default."""
+
+
+def _split(text: str) -> list[str]:
+    return [item.strip() for item in text.split(',') if item.strip()]
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text}')
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'expected a non-negative integer, got {text}')
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``moransac grasp-bench`` to ``parser``."""
+    from moransac_core.grasp import STRATEGIES
+    from moransac_core.grasp_bench.cup import CupConfig
+    from moransac_core.pipeline import PipelineConfig
+
+    parser.add_argument('--rounds', type=_positive_int, default=10, help='rounds per method')
+    parser.add_argument('--boxes', type=_non_negative_int, default=5,
+                        help='boxes (planar objects) per round')
+    parser.add_argument('--cylinders', type=_non_negative_int, default=2,
+                        help='cans (curved objects) per round')
+    parser.add_argument('--methods', type=_split, default=list(DEFAULT_METHODS),
+                        help='comma-separated, from segmentation methods, '
+                        f'{NORMAL_STD} and {GROUND_TRUTH} (default: '
+                        f'{",".join(DEFAULT_METHODS)})')
+    parser.add_argument('--strategies', type=_split, default=list(STRATEGIES),
+                        help='target selection strategies of the segmentation methods '
+                        f'(default: {",".join(STRATEGIES)})')
+    parser.add_argument('--seed', type=_non_negative_int, default=0,
+                        help='series seed of the round scenes and render noise')
+    parser.add_argument('--cup-radius-m', type=float, default=CupConfig().radius_m,
+                        help='suction cup rim radius, for the judge and every picker')
+    parser.add_argument('--num-points', type=_positive_int,
+                        default=PipelineConfig().num_points,
+                        help='points sampled per frame for the segmentation methods')
+    parser.add_argument('--json', type=Path, default=None, help='write every attempt as JSON')
+    parser.add_argument('--plot', type=Path, default=None,
+                        help='write a PNG bar chart of success and clearance')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+
+
+def _check_names(methods: list[str], strategies: list[str]) -> None:
+    from moransac_core.grasp import STRATEGIES
+    from moransac_core.methods import METHODS
+
+    known = (*METHODS, NORMAL_STD, *EXTRA_METHODS)
+    if not methods:
+        raise ConfigError('--methods is empty')
+    for name in methods:
+        if name not in known:
+            raise ConfigError(f'unknown method {name!r}; choose from {", ".join(known)}')
+    for name in strategies:
+        if name not in STRATEGIES:
+            raise ConfigError(f'unknown strategy {name!r}; choose from {", ".join(STRATEGIES)}')
+    if not strategies and any(m != NORMAL_STD for m in methods):
+        raise ConfigError('--strategies is empty')
+
+
+def build_rows(methods: list[str], strategies: list[str], cup_radius_m: float,
+               num_points: int, seed: int = 0) -> list:
+    """
+    One ``BenchRow`` per method and strategy (one for the normal-STD baseline), in order.
+
+    Raises ConfigError for an unknown method or strategy, MethodUnavailableError for a
+    method that cannot run in this build.
+    """
+    from moransac_core.grasp_bench.pickers import (
+        LabelPicker,
+        NormalStdPicker,
+        ground_truth_source,
+        segmentation_labels,
+        strategy_rule,
+    )
+    from moransac_core.grasp_bench.protocol import BenchRow
+    from moransac_core.methods import make_segmenter
+    from moransac_core.pipeline import PipelineConfig
+
+    methods = list(dict.fromkeys(methods))
+    strategies = list(dict.fromkeys(strategies))
+    _check_names(methods, strategies)
+    pipeline = PipelineConfig(num_points=num_points, seed=seed)
+    rows = []
+    for method in methods:
+        if method == NORMAL_STD:
+            rows.append(BenchRow(method, '', NormalStdPicker()))
+            continue
+        if method == GROUND_TRUTH:
+            source = ground_truth_source()
+        else:
+            source = segmentation_labels(make_segmenter(method, seed=seed), pipeline)
+        for strategy in strategies:
+            rows.append(BenchRow(method, strategy,
+                                 LabelPicker(source, strategy_rule(strategy, cup_radius_m))))
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    """``moransac grasp-bench``: play the rounds, print the tables, write JSON and plot."""
+    from moransac_core.grasp_bench.cup import CupConfig
+    from moransac_core.grasp_bench.protocol import ProtocolConfig, run_benchmark
+    from moransac_core.grasp_bench.report import markdown, plot_rates, write_json
+    from moransac_core.grasp_bench.scenes import BenchSceneConfig
+
+    scene = BenchSceneConfig(n_boxes=args.boxes, n_cylinders=args.cylinders)
+    config = ProtocolConfig(rounds=args.rounds, seed=args.seed, scene=scene,
+                            cup=CupConfig(radius_m=args.cup_radius_m))
+    rows = build_rows(args.methods, args.strategies, args.cup_radius_m, args.num_points)
+    report = run_benchmark(rows, config, progress=not args.quiet)
+    print(markdown(report))
+    print(f'\n{len(rows)} rows x {config.rounds} rounds in {report.seconds:.0f} s '
+          f'(rendering {report.render_seconds:.0f} s)', file=sys.stderr)
+    if args.json:
+        write_json(report, args.json)
+    if args.plot:
+        plot_rates(report, args.plot)
+    return 0
