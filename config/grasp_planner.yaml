@@ -1,4 +1,6 @@
-# Parameters of the grasp_planner node (moransac_core.grasp.GraspConfig defaults);
+# Parameters of the grasp_planner node: target.* (moransac_core.grasp.GraspConfig) and clear.*
+# (moransac_core.robot.clearing.ClearConfig) defaults; the robot cell (dry_run, robot.*, safety.*,
+# pick.*, hand_eye.*) is in config/robot.yaml, passed as a second --params-file.
 # test_config_mirrors.py holds them equal.
 grasp_planner:
   ros__parameters:
@@ -18,3 +20,9 @@ grasp_planner:
       flatness_weight: 0.25
       angle_weight: 0.25
       max_candidates_per_cluster: 8
+    clear:
+      failures_to_skip: 2
+      same_object_radius_m: 0.03
+      max_failures: 6
+      max_picks: 30
+      fresh_cloud_timeout_s: 10.0

@@ -4,8 +4,9 @@ Launch the segmenter and grasp_planner, optionally replay a bag into them and op
     ros2 launch moransac_ros moransac.launch.py
     ros2 launch moransac_ros moransac.launch.py bag:=/path/to/bag params_file:=my.yaml rviz:=true
 
-Each node reads its own ``config/<node>.yaml``, then ``params_file`` (one YAML keyed by node
-name, e.g. ``segmenter: {ros__parameters: {method: o3d-patches}}``) when given.
+Each node reads its own ``config/<node>.yaml`` (the grasp planner also ``config/robot.yaml``,
+the robot cell), then ``params_file`` (one YAML keyed by node name, e.g.
+``segmenter: {ros__parameters: {method: o3d-patches}}``) when given.
 """
 
 import os
@@ -18,6 +19,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = 'moransac_ros'
+CONFIG_FILES = {'grasp_planner': ['grasp_planner.yaml', 'robot.yaml']}
 
 
 def _nodes(context: LaunchContext) -> list[Node]:
@@ -26,7 +28,8 @@ def _nodes(context: LaunchContext) -> list[Node]:
     bag = LaunchConfiguration('bag').perform(context)
 
     def parameters(node: str, extra: dict | None = None) -> list:
-        files = [os.path.join(share, 'config', f'{node}.yaml')]
+        files = [os.path.join(share, 'config', name) for name in CONFIG_FILES.get(
+            node, [f'{node}.yaml'])]
         return files + ([params_file] if params_file else []) + ([extra] if extra else [])
 
     nodes = [

@@ -1,24 +1,56 @@
 """
 The ``grasp_planner`` node (``ros2 run moransac_ros grasp_planner``): plane clusters in, a
-suction pose out.
+suction pose out, and picks on a UR5 (or the simulated arm) on request.
 
-Subscribes to ``/moransac/clusters`` and publishes, for every cloud with a target,
+Topics: subscribes to ``/moransac/clusters``; publishes, for every cloud with a target,
 ``/moransac/grasp_pose`` (PoseStamped in the cloud's frame and stamp; z axis = approach
-direction, into the surface) and ``/moransac/grasp_marker`` (an arrow along the approach).
-The rule is :func:`moransac_core.grasp.select_grasp`.
+direction, into the surface) and ``/moransac/grasp_marker`` (an arrow along the approach),
+and ``/moransac/grasp_state`` (std_msgs/String, one JSON object per change: state, detail,
+picks, failures).
+
+Services (std_srvs/Trigger): ``~/pick`` runs one pick from the latest clusters captured with
+the arm at rest; ``~/clear_table`` repeats picks until no target is left or a limit is hit
+(:class:`moransac_core.robot.clearing.TableClearer`: an object that fails twice in a row is
+reported and skipped).
+
+The robot: ``robot.backend`` (``sim`` or ``ur_rtde``), ``robot.ip`` and the other
+``robot.*`` wiring, ``safety.*`` (workspace box, caps), ``pick.*`` (poses, speeds),
+``hand_eye.*`` (``T_tcp_cam``); ``dry_run`` (default true) plans and checks every pick but
+sends nothing that moves. ``config/robot.yaml`` holds the cell's values. Motion runs in its own
+callback group on a second executor thread, so clusters keep arriving during a pick.
 """
 
 from __future__ import annotations
 
+import json
 import sys
+import threading
+import time
+from dataclasses import fields, replace
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
-from moransac_core.grasp import GraspConfig, select_grasp
+from moransac_core.errors import MoransacError
+from moransac_core.grasp import STRATEGIES, GraspConfig, GraspSelection, select_grasp
+from moransac_core.robot import (
+    HandEye,
+    PickConfig,
+    PickController,
+    RobotConfig,
+    RobotError,
+    RobotSetup,
+    SafetyConfig,
+    make_robot,
+)
+from moransac_core.robot.clearing import Attempt, ClearConfig, TableClearer
+from moransac_core.robot.config import BACKENDS
 from moransac_ros.conversions import ConversionError, pointcloud2_to_array
 from moransac_ros.markers import grasp_marker, pose_msg
 from moransac_ros.params import (
@@ -28,33 +60,121 @@ from moransac_ros.params import (
     specs_from_dataclass,
 )
 from moransac_ros.qos import output_qos
-from moransac_ros.runner import run_node
+from moransac_ros.runner import run_node, spin
 from moransac_ros.segmenter import CLUSTERS_TOPIC
 
 POSE_TOPIC = '/moransac/grasp_pose'
 MARKER_TOPIC = '/moransac/grasp_marker'
+STATE_TOPIC = '/moransac/grasp_state'
 LOG_PERIOD_S = 5.0
+_CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
+            'robot.suction_output': ('standard', 'tool'),
+            'robot.vacuum_input': ('digital', 'analog')}
 
 
 def grasp_planner_specs() -> list[ParamSpec]:
-    """Every parameter of the node; ``config/grasp_planner.yaml`` mirrors the defaults."""
-    return specs_from_dataclass('target', GraspConfig,
-                                {'min_cluster_points': (3, 10_000_000),
-                                 'max_tilt_deg': (0.0, 90.0), 'min_height_m': (0.0, 10.0)},
-                                read_only=True)
+    """Every parameter of the node; ``config/grasp_planner.yaml`` and ``config/robot.yaml``
+    mirror the defaults."""
+    driver = [f.name for f in fields(RobotConfig) if f.name != 'dry_run']
+    specs = [
+        ParamSpec('dry_run', RobotConfig().dry_run, 'Plan and check every pick but send '
+                  'nothing that moves the arm or switches an output. Set false, on purpose, '
+                  'to move a real robot.', read_only=True),
+        *specs_from_dataclass('target', GraspConfig, read_only=True),
+        *specs_from_dataclass('robot', RobotConfig, fields=driver, read_only=True),
+        *specs_from_dataclass('safety', SafetyConfig, read_only=True),
+        *specs_from_dataclass('pick', PickConfig, read_only=True),
+        *specs_from_dataclass('hand_eye', HandEye, read_only=True),
+        *specs_from_dataclass('clear', ClearConfig, read_only=True),
+    ]
+    return [replace(s, choices=_CHOICES[s.name]) if s.name in _CHOICES else s for s in specs]
+
+
+def setup_from_params(values: dict) -> RobotSetup:
+    """The :class:`RobotSetup` of the ``robot.*``, ``safety.*``, ``pick.*``, ``hand_eye.*``
+    and ``dry_run`` parameters (ConfigError when invalid)."""
+    driver = dataclass_from_params('robot', RobotConfig, {**values,
+                                                          'robot.dry_run': values['dry_run']})
+    return RobotSetup(driver, dataclass_from_params('safety', SafetyConfig, values),
+                      dataclass_from_params('pick', PickConfig, values),
+                      dataclass_from_params('hand_eye', HandEye, values))
+
+
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class GraspPlannerNode(Node):
-    """The paper's suction target of every cluster cloud; see the module docstring."""
+    """Suction targets of every cluster cloud and picks on request; see the module docstring."""
 
     def __init__(self) -> None:
         super().__init__('grasp_planner')
         values = declare_parameters(self, grasp_planner_specs())
         self._config = dataclass_from_params('target', GraspConfig, values)
+        self._setup = setup_from_params(values)
+        self._clearer_config = dataclass_from_params('clear', ClearConfig, values)
+        self._robot = make_robot(self._setup)
+        driver = self._setup.driver
+        self.get_logger().warning(
+            f'robot: {driver.backend}{f" at {driver.ip}" if driver.backend != "sim" else ""}, '
+            f'{"DRY RUN: nothing moves" if driver.dry_run else "MOTION ENABLED"}')
+        self._controller = PickController(self._robot, self._setup)
+        self._clearer = TableClearer(self._controller, self._clearer_config)
+        self._latest: tuple[GraspSelection, int] | None = None
+        self._fresh = threading.Condition()
+        self._rest_since_ns: int | None = None  # clouds stamped before this saw the arm move
+        self._rest_pose: np.ndarray | None = None
+        self._counts = {'picks': 0, 'failures': 0}
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
+        self._state = self.create_publisher(String, STATE_TOPIC, output_qos(depth=10))
+        clouds, motion = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
         self.create_subscription(PointCloud2, CLUSTERS_TOPIC, self._on_clusters,
-                                 output_qos(depth=1))
+                                 output_qos(depth=1), callback_group=clouds)
+        self.create_service(Trigger, '~/pick', self._on_pick, callback_group=motion)
+        self.create_service(Trigger, '~/clear_table', self._on_clear, callback_group=motion)
+        self._connect()
+        self._publish_state('idle', 'ready' if self._robot.is_connected else 'robot offline')
+
+    # -- robot -------------------------------------------------------------------------
+
+    def _connect(self) -> bool:
+        """Connect (bounded by ``robot.connect_timeout_s``); log and carry on on failure."""
+        if self._robot.is_connected:
+            return True
+        try:
+            self._robot.connect()
+            self._rest_pose = self._robot.tcp_pose()
+        except RobotError as exc:
+            self.get_logger().error(f'robot not connected: {exc}')
+            return False
+        self._rest_since_ns = self.get_clock().now().nanoseconds
+        return True
+
+    def _arm_rested(self) -> None:
+        """After the arm moved: later clouds must be stamped from now on."""
+        self._rest_since_ns = self.get_clock().now().nanoseconds
+        try:
+            self._rest_pose = self._robot.tcp_pose()
+        except RobotError as exc:
+            self._rest_pose = None
+            self.get_logger().error(f'cannot read the TCP pose after the pick: {exc}')
+
+    def _capture(self) -> tuple[GraspSelection, np.ndarray] | None:
+        """The latest selection captured with the arm at rest (waiting for one), or None."""
+        deadline = time.monotonic() + self._clearer_config.fresh_cloud_timeout_s
+        with self._fresh:
+            while True:
+                latest = self._latest
+                if latest is not None and self._rest_pose is not None and (
+                        self._rest_since_ns is None or latest[1] >= self._rest_since_ns):
+                    return latest[0], self._rest_pose
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._fresh.wait(min(left, 0.2))
+
+    # -- callbacks ---------------------------------------------------------------------
 
     def _on_clusters(self, msg: PointCloud2) -> None:
         try:
@@ -65,19 +185,92 @@ class GraspPlannerNode(Node):
             self.get_logger().warning(f'skipping cloud: {exc}',
                                       throttle_duration_sec=LOG_PERIOD_S)
             return
-        target = select_grasp(xyz, labels, self._config).best
+        selection = select_grasp(xyz, labels, self._config)
+        with self._fresh:
+            self._latest = (selection, _stamp_ns(msg.header.stamp))
+            self._fresh.notify_all()
+        target = selection.best
         if target is None:
-            self.get_logger().info('no suction target in this cloud',
+            self.get_logger().info(f'no suction target: {selection.reason}',
                                    throttle_duration_sec=LOG_PERIOD_S)
             return
         self._pose.publish(PoseStamped(header=msg.header,
                                        pose=pose_msg(target.point, target.rotation)))
         self._marker.publish(grasp_marker(target, msg.header))
 
+    def _after_attempt(self, attempt: Attempt) -> None:
+        self._counts['picks' if attempt.ok else 'failures'] += 1
+        if not attempt.outcome.dry_run:
+            self._arm_rested()
+        outcome = attempt.outcome
+        result = 'dry run, planned' if outcome.dry_run else 'picked' if outcome.ok else \
+            outcome.reason
+        where = np.round(attempt.target_base, 3).tolist()
+        self._publish_state('picking', f'cluster {attempt.cluster} at {where}: {result}')
+
+    def _on_pick(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._run_pick()
+        self._publish_state('idle', response.message)
+        return response
+
+    def _run_pick(self) -> tuple[bool, str]:
+        if not self._connect():
+            return False, 'robot not connected'
+        self._publish_state('picking', 'waiting for clusters captured at rest')
+        captured = self._capture()
+        if captured is None:
+            return False, (f'no clusters captured at rest within '
+                           f'{self._clearer_config.fresh_cloud_timeout_s} s')
+        try:
+            attempt = self._clearer.pick(*captured)
+        except MoransacError as exc:
+            return False, f'pick failed: {exc}'
+        if attempt is None:
+            return False, f'no target: {captured[0].reason or "only skipped objects"}'
+        self._after_attempt(attempt)
+        where = np.round(attempt.target_base, 3).tolist()
+        if attempt.outcome.dry_run:
+            return True, f'dry run: pick of cluster {attempt.cluster} at {where} planned'
+        if attempt.ok:
+            return True, f'picked cluster {attempt.cluster} at {where}'
+        return False, f'pick of cluster {attempt.cluster} at {where} failed: ' \
+                      f'{attempt.outcome.reason}'
+
+    def _on_clear(self, request: Trigger.Request, response: Trigger.Response,
+                  ) -> Trigger.Response:
+        if not self._connect():
+            response.success, response.message = False, 'robot not connected'
+        else:
+            self._clearer.reset()
+            self._publish_state('clearing', 'started')
+            report = self._clearer.clear(self._capture, self._after_attempt)
+            response.success = report.stopped.startswith('no target left') or (
+                report.stopped.startswith('dry run'))
+            response.message = report.summary()
+            self.get_logger().info(f'clear_table: {response.message}')
+        self._publish_state('idle', response.message)
+        return response
+
+    def _publish_state(self, state: str, detail: str) -> None:
+        self._state.publish(String(data=json.dumps({'state': state, 'detail': detail,
+                                                    **self._counts})))
+
+    def close(self) -> None:
+        """Stop the arm and release suction (never in dry run), then disconnect."""
+        try:
+            if self._robot.is_connected and not self._setup.driver.dry_run:
+                self._robot.stop()
+                self._robot.suction(False)
+        except RobotError as exc:
+            self.get_logger().error(f'on shutdown: {exc}')
+        finally:
+            self._robot.close()
+
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run moransac_ros grasp_planner``."""
-    return run_node('grasp_planner', GraspPlannerNode, argv=argv)
+    return run_node('grasp_planner', GraspPlannerNode, lambda node: spin(node, threads=2),
+                    argv=argv)
 
 
 if __name__ == '__main__':

@@ -10,7 +10,11 @@ from typing import TypeVar
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -39,9 +43,10 @@ def _interrupt(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 
 
-def spin(node: Node) -> int:
-    """Spin until Ctrl-C or SIGTERM; return 0."""
-    executor = SingleThreadedExecutor(context=node.context)
+def spin(node: Node, threads: int = 1) -> int:
+    """Spin until Ctrl-C or SIGTERM on ``threads`` executor threads; return 0."""
+    executor = (SingleThreadedExecutor(context=node.context) if threads <= 1 else
+                MultiThreadedExecutor(num_threads=threads, context=node.context))
     executor.add_node(node)
     _spinning.set()
     try:

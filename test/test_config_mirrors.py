@@ -24,10 +24,20 @@ def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+# Files that hold more parameters of a node (the grasp planner's robot cell).
+EXTRA_FILES = {'grasp_planner': ['robot.yaml']}
+
+
 def _node_params(node: str) -> dict[str, Any]:
-    config = yaml.safe_load((CONFIG / f'{node}.yaml').read_text())
-    assert list(config) == [node], 'a node file is keyed by its node name only'
-    return _flatten(config[node]['ros__parameters'])
+    params: dict[str, Any] = {}
+    for name in [f'{node}.yaml', *EXTRA_FILES.get(node, [])]:
+        config = yaml.safe_load((CONFIG / name).read_text())
+        assert list(config) == [node], 'a node file is keyed by its node name only'
+        flat = _flatten(config[node]['ros__parameters'])
+        assert not set(flat) & set(params), f'{name} repeats parameters'
+        params.update({k: tuple(v) if isinstance(v, list) and v else v
+                       for k, v in flat.items()})
+    return params
 
 
 def _specs(node: str):
@@ -48,6 +58,8 @@ def test_node_yaml_mirrors_declared_defaults(node: str) -> None:
     assert set(params) == set(declared) - omitted
     for name, value in params.items():
         assert value == declared[name] and type(value) is type(declared[name]), name
+        if isinstance(value, tuple):  # a double array parameter: YAML ints would not load
+            assert all(type(v) is float for v in value), name
 
 
 def test_segmenter_yaml_mirrors_core_dataclasses() -> None:

@@ -23,7 +23,7 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'robot.yaml'
 def test_shipped_yaml_equals_the_defaults() -> None:
     assert load_robot_config(CONFIG) == RobotSetup()
     values = yaml.safe_load(CONFIG.read_text())
-    assert list(values) == ['robot'] and values['robot'] == RobotSetup().to_dict()
+    assert values == {'grasp_planner': {'ros__parameters': RobotSetup().to_dict()}}
 
 
 def test_defaults_are_safe() -> None:
@@ -33,7 +33,9 @@ def test_defaults_are_safe() -> None:
 
 
 def test_every_field_is_a_scalar_or_a_float_tuple() -> None:
-    for section in RobotSetup().to_dict().values():
+    tree = RobotSetup().to_dict()
+    assert tree.pop('dry_run') is True
+    for section in tree.values():
         for value in section.values():
             assert isinstance(value, (bool, int, float, str)) or all(
                 type(v) is float for v in value)
@@ -87,16 +89,22 @@ def _write(tmp_path: Path, text: str) -> Path:
     return path
 
 
+_HEAD = 'grasp_planner:\n  ros__parameters:\n'
+
+
 @pytest.mark.parametrize('text, message', [
     ('robot: [1, 2\n', 'not valid YAML'),
-    ('segmenter: {}\n', "expected one top-level key robot, got ['segmenter']"),
-    ('- 1\n', 'expected one top-level key robot, got list'),
-    ('robot: {drivers: {}}\n', 'unknown key(s) robot.drivers; robot takes driver'),
-    ('robot: {driver: {speed: 1}}\n', 'unknown key(s) robot.driver.speed'),
-    ('robot: {driver: 3}\n', 'robot.driver must be a mapping of RobotConfig fields'),
-    ('robot: {safety: {max_accel_m_s2: -1}}\n',
-     'robot.safety: SafetyConfig.max_accel_m_s2 must be a number in (0, 5.0]'),
-    ('robot: {hand_eye: {translation_m: [0, 0]}}\n', 'HandEye.translation_m must be 3'),
+    ('segmenter: {}\n', "expected grasp_planner: {ros__parameters: ...}, got ['segmenter']"),
+    ('- 1\n', 'expected grasp_planner: {ros__parameters: ...}, got list'),
+    ('grasp_planner: {robot: {}}\n', 'expected grasp_planner: {ros__parameters: ...}'),
+    (_HEAD + '    drivers: {}\n', 'unknown key(s) drivers; a robot config takes dry_run, robot'),
+    (_HEAD + '    robot: {speed: 1}\n', 'unknown key(s) robot.speed'),
+    (_HEAD + '    robot: {dry_run: false}\n', 'robot.dry_run is spelled dry_run, at the top'),
+    (_HEAD + '    robot: 3\n', 'robot must be a mapping of RobotConfig fields'),
+    (_HEAD + '    dry_run: 0\n', 'robot: RobotConfig.dry_run must be true or false'),
+    (_HEAD + '    safety: {max_accel_m_s2: -1}\n',
+     'safety: SafetyConfig.max_accel_m_s2 must be a number in (0, 5.0]'),
+    (_HEAD + '    hand_eye: {translation_m: [0, 0]}\n', 'HandEye.translation_m must be 3'),
 ])
 def test_loader_rejects_with_one_line_naming_the_file(tmp_path: Path, text: str,
                                                      message: str) -> None:
@@ -108,10 +116,12 @@ def test_loader_rejects_with_one_line_naming_the_file(tmp_path: Path, text: str,
 
 
 def test_loader_fills_defaults_and_reads_values(tmp_path: Path) -> None:
-    path = _write(tmp_path, 'robot:\n  driver: {backend: ur_rtde, ip: 10.0.0.2}\n  pick:\n')
+    path = _write(tmp_path, _HEAD + '    robot: {backend: ur_rtde, ip: 10.0.0.2}\n    pick:\n')
     setup = load_robot_config(path)
     assert setup.driver.backend == 'ur_rtde' and setup.driver.ip == '10.0.0.2'
     assert setup.driver.dry_run and setup.pick == PickConfig()
+    setup = load_robot_config(_write(tmp_path, _HEAD + '    dry_run: false\n'))
+    assert setup.driver.dry_run is False and setup.driver.backend == 'sim'
 
 
 def test_loader_missing_file(tmp_path: Path) -> None:

@@ -5,15 +5,18 @@ Every field is a scalar (bool, int, float, str) or a tuple of floats, so that RO
 can be declared from these dataclasses. Lists (from YAML) are accepted for the tuple fields and
 stored as tuples of floats. :class:`RobotSetup` bundles the four and checks them against each
 other (the observe and place poses lie inside the workspace, the pick's speeds under the caps);
-:func:`load_robot_config` reads it from ``config/robot.yaml``:
+:func:`load_robot_config` reads it from ``config/robot.yaml``, a parameter file of the
+grasp_planner node, so the node and the core tools read the same calibration:
 
 .. code-block:: yaml
 
-    robot:
-      driver: {backend: sim, ip: 192.168.1.10, dry_run: true, ...}      # RobotConfig
-      safety: {workspace_min_m: [0.25, -0.4, 0.0], ...}                  # SafetyConfig
-      pick: {observe_pose: [0.4, 0.0, 0.35, 3.14159..., 0.0, 0.0], ...}   # PickConfig
-      hand_eye: {translation_m: [...], quaternion_xyzw: [...], calibrated: false}  # HandEye
+    grasp_planner:
+      ros__parameters:
+        dry_run: true                                            # RobotConfig.dry_run
+        robot: {backend: sim, ip: 192.168.1.10, ...}             # RobotConfig
+        safety: {workspace_min_m: [0.25, -0.4, 0.0], ...}        # SafetyConfig
+        pick: {observe_pose: [0.4, 0.0, 0.35, 3.14159..., 0.0, 0.0], ...}   # PickConfig
+        hand_eye: {translation_m: [...], quaternion_xyzw: [...], calibrated: false}
 """
 
 from __future__ import annotations
@@ -303,8 +306,11 @@ class HandEye:
         return translation_quaternion_to_matrix(self.translation_m, self.quaternion_xyzw)
 
 
-_SECTIONS = {'driver': RobotConfig, 'safety': SafetyConfig, 'pick': PickConfig,
-             'hand_eye': HandEye}
+# Section names as the grasp_planner node's parameters spell them (``robot.backend``, ...),
+# and the RobotSetup attribute each fills; ``dry_run`` stands alone at the top.
+_SECTIONS = {'robot': ('driver', RobotConfig), 'safety': ('safety', SafetyConfig),
+             'pick': ('pick', PickConfig), 'hand_eye': ('hand_eye', HandEye)}
+_TOP_KEYS = ('dry_run', *_SECTIONS)
 
 
 @dataclass(frozen=True)
@@ -328,7 +334,7 @@ class RobotSetup:
     hand_eye: HandEye = field(default_factory=HandEye)
 
     def __post_init__(self) -> None:
-        for name, cls in _SECTIONS.items():
+        for name, cls in _SECTIONS.values():
             if not isinstance(getattr(self, name), cls):
                 fail(self, name, f'a {cls.__name__}')
         pick = self.pick
@@ -341,23 +347,37 @@ class RobotSetup:
             raise ConfigError(f'RobotSetup: {error}') from error
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the setup as plain values (tuples become lists), as YAML holds it."""
-        return {name: {key: list(value) if isinstance(value, tuple) else value
-                       for key, value in asdict(getattr(self, name)).items()}
-                for name in _SECTIONS}
+        """
+        Return the setup as the grasp_planner node's parameter tree (tuples become lists):
+        ``dry_run``, then the sections ``robot`` (without dry_run), ``safety``, ``pick``,
+        ``hand_eye``.
+        """
+        tree: dict[str, Any] = {'dry_run': self.driver.dry_run}
+        for key, (name, _) in _SECTIONS.items():
+            tree[key] = {field: list(value) if isinstance(value, tuple) else value
+                         for field, value in asdict(getattr(self, name)).items()
+                         if (key, field) != ('robot', 'dry_run')}
+        return tree
 
     @classmethod
     def from_dict(cls, values: object) -> RobotSetup:
         """Build a setup from :meth:`to_dict` output or YAML; missing keys take defaults."""
         if not isinstance(values, dict):
-            raise ConfigError(f'robot must be a mapping of {", ".join(_SECTIONS)}, got '
-                              f'{type(values).__name__}')
-        unknown = sorted(str(key) for key in set(values) - set(_SECTIONS))
+            raise ConfigError(f'ros__parameters must be a mapping of {", ".join(_TOP_KEYS)}, '
+                              f'got {type(values).__name__}')
+        unknown = sorted(str(key) for key in set(values) - set(_TOP_KEYS))
         if unknown:
-            raise ConfigError(f'unknown key(s) {", ".join(f"robot.{k}" for k in unknown)}; '
-                              f'robot takes {", ".join(_SECTIONS)}')
-        sections = {name: _build(section, values.get(name) or {}, f'robot.{name}')
-                    for name, section in _SECTIONS.items()}
+            raise ConfigError(f'unknown key(s) {", ".join(unknown)}; a robot config takes '
+                              f'{", ".join(_TOP_KEYS)}')
+        sections = {}
+        for key, (name, section) in _SECTIONS.items():
+            given = values.get(key) or {}
+            if key == 'robot' and isinstance(given, dict):
+                if 'dry_run' in given:
+                    raise ConfigError('robot.dry_run is spelled dry_run, at the top level')
+                given = {**given, **({'dry_run': values['dry_run']} if 'dry_run' in values
+                                     else {})}
+            sections[name] = _build(section, given, key)
         return cls(**sections)
 
 
@@ -379,11 +399,13 @@ def _build(cls: type, values: object, where: str) -> Any:
 
 def load_robot_config(path: str | Path) -> RobotSetup:
     """
-    Read a :class:`RobotSetup` from a YAML file whose only top-level key is ``robot``.
+    Read a :class:`RobotSetup` from a ROS 2 parameter file of the grasp_planner node.
 
-    Missing keys take their defaults; an unreadable file, invalid YAML, an unknown key or a
-    bad value raises :class:`~moransac_core.errors.ConfigError` with one line naming the file
-    and the dotted key.
+    The layout is ``grasp_planner: {ros__parameters: {dry_run, robot, safety, pick,
+    hand_eye}}``, as ``config/robot.yaml`` ships it, so one file serves the node
+    (``--params-file``) and the core tools. Missing keys take their defaults; an unreadable
+    file, invalid YAML, an unknown key or a bad value raises
+    :class:`~moransac_core.errors.ConfigError` with one line naming the file and the dotted key.
     """
     import yaml
 
@@ -398,10 +420,13 @@ def load_robot_config(path: str | Path) -> RobotSetup:
     except yaml.YAMLError as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ConfigError(f'{path}: not valid YAML ({first})') from error
-    if not (isinstance(values, dict) and list(values) == ['robot']):
+    node = values.get('grasp_planner') if isinstance(values, dict) else None
+    if not (isinstance(values, dict) and list(values) == ['grasp_planner']
+            and isinstance(node, dict) and list(node) == ['ros__parameters']):
         keys = list(values) if isinstance(values, dict) else type(values).__name__
-        raise ConfigError(f'{path}: expected one top-level key robot, got {keys}')
+        raise ConfigError(f'{path}: expected grasp_planner: {{ros__parameters: ...}}, got '
+                          f'{keys}')
     try:
-        return RobotSetup.from_dict(values['robot'] or {})
+        return RobotSetup.from_dict(node['ros__parameters'] or {})
     except ConfigError as error:
         raise ConfigError(f'{path}: {error}') from error
