@@ -11,6 +11,7 @@ grasp_planner:
       max_tilt_deg: 30.0
       min_height_m: 0.01
       max_plane_rms_m: 0.004
+      over_table_only: true
       edge_margin_m: 0.003
       max_footprint_rms_m: 0.0025
       max_rim_step_m: 0.003

@@ -173,14 +173,17 @@ def demo(args: argparse.Namespace) -> int:
             continue
         result = segment_frame(frame, segmenter, config)
         stem = Path(name).name.split('.')[0]
-        picture = save_png(args.out / f'{stem}.png',
-                           side_by_side([frame.rgb, overlay(frame.rgb, result.labels)]))
+        labelled = overlay(frame.rgb, result.labels)
+        picks = _demo_picks(frame, result.labels, labelled)
+        picture = save_png(args.out / f'{stem}.png', side_by_side([frame.rgb, labelled]))
         quality = cluster_quality(frame, result)
         rows.append({'frame': stem, 'planes': int(result.planes.shape[0]),
-                     'ms': round(result.seconds * 1e3, 1), **quality, 'overlay': picture.name})
+                     'ms': round(result.seconds * 1e3, 1), **quality, 'picks': picks,
+                     'overlay': picture.name})
         if not args.quiet:
+            where = {s: p['point'] if p['ok'] else p['reason'] for s, p in picks.items()}
             print(f'{stem}: {rows[-1]["planes"]} planes, {rows[-1]["ms"]:.0f} ms, '
-                  f'coverage {quality["coverage"]:.2f} -> {picture}')
+                  f'coverage {quality["coverage"]:.2f}, picks {where} -> {picture}')
     if not rows:
         print(f'moransac demo: no frame could be read from {frames_dir}', file=sys.stderr)
         return 1
@@ -236,17 +239,50 @@ def bench(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+# Colours of the demo's picks on the overlays, by strategy.
+PICK_COLOURS = {'highest_centroid': (255, 0, 255), 'seal_aware': (0, 255, 0)}
+
+
+def _demo_picks(frame, labels: np.ndarray, picture: np.ndarray) -> dict[str, dict]:
+    """The pick of each strategy, drawn on ``picture`` (a cup rim and a cross)."""
+    from moransac_core.grasp import STRATEGIES, GraspConfig, select_grasp_in_frame
+    from moransac_core.visualize import draw_pick
+
+    picks = {}
+    for strategy in STRATEGIES:
+        config = GraspConfig(strategy=strategy)
+        best = select_grasp_in_frame(frame, labels, config).best
+        if best is None:
+            picks[strategy] = {'ok': False, 'reason': 'no target'}
+            continue
+        draw_pick(picture, frame.K, best.point, best.normal, config.cup_radius_m,
+                  PICK_COLOURS[strategy])
+        picks[strategy] = {'ok': True, 'point': [round(float(v), 4) for v in best.point],
+                           'cluster': best.cluster, 'height_m': round(best.height_m, 4)}
+    return picks
+
+
 def write_demo_summary(out: Path, method: str, frames_dir: Path, rows: list[dict]) -> None:
     """Write ``summary.json`` and a ``summary.md`` table of the demo frames."""
     out.mkdir(parents=True, exist_ok=True)
     (out / 'summary.json').write_text(json.dumps(
         {'method': method, 'frames_dir': str(frames_dir), 'frames': rows}, indent=1))
     lines = [f'# moransac demo: {method} on {frames_dir}', '',
-             '| frame | planes | ms | coverage | median plane RMS (mm) | overlay |',
-             '|---|---:|---:|---:|---:|---|']
+             'Suction picks drawn on the overlays (cup rim and centre, camera frame in metres): '
+             "magenta highest_centroid (the paper's rule), green seal_aware.", '',
+             '| frame | planes | ms | coverage | median plane RMS (mm) | highest_centroid | '
+             'seal_aware | overlay |',
+             '|---|---:|---:|---:|---:|---|---|---|']
+
+    def pick(row: dict, strategy: str) -> str:
+        choice = row.get('picks', {}).get(strategy, {'ok': False})
+        return (f'cluster {choice["cluster"]} at {choice["point"]}' if choice['ok']
+                else 'none')
+
     for row in rows:
         lines.append(f'| {row["frame"]} | {row["planes"]} | {row["ms"]:.0f} | '
                      f'{row["coverage"]:.2f} | {row["median_rms_mm"]:.1f} | '
+                     f'{pick(row, "highest_centroid")} | {pick(row, "seal_aware")} | '
                      f'![{row["frame"]}]({row["overlay"]}) |')
     (out / 'summary.md').write_text('\n'.join(lines) + '\n')
 

@@ -62,3 +62,33 @@ def side_by_side(images: list[np.ndarray], gap: int = 4) -> np.ndarray:
     for image in images:
         parts += [image, spacer]
     return np.concatenate(parts[:-1], axis=1)
+
+
+def draw_pick(image: np.ndarray, K: np.ndarray, point: np.ndarray, normal: np.ndarray,
+              radius_m: float, colour: tuple[int, int, int], thickness_px: int = 2,
+              ) -> np.ndarray:
+    """
+    Draw a suction pick on ``image`` (H, W, 3) uint8, in place: the cup's rim (a circle of
+    ``radius_m`` around camera-frame ``point`` in the plane of ``normal``, projected through K)
+    and a cross at its centre. Returns ``image``.
+    """
+    point, normal = np.asarray(point, np.float64), np.asarray(normal, np.float64)
+    normal = normal / np.linalg.norm(normal)
+    a = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(normal, a)
+    angles = np.linspace(0.0, 2 * np.pi, 180, endpoint=False)
+    rim = point + radius_m * (np.outer(np.cos(angles), a) + np.outer(np.sin(angles), b))
+    centre_px = (K @ point)[:2] / point[2]
+    span = max(4.0, 0.5 * radius_m * K[0, 0] / point[2])
+    cross = [centre_px + t * np.array(d) for d in ((1, 0), (0, 1)) for t in
+             np.linspace(-span, span, int(4 * span) + 1)]
+    pixels = np.concatenate([(rim @ K.T)[:, :2] / rim[:, 2:3], np.array(cross)])
+    height, width = image.shape[:2]
+    for du in range(-(thickness_px // 2), thickness_px - thickness_px // 2):
+        for dv in range(-(thickness_px // 2), thickness_px - thickness_px // 2):
+            u = np.round(pixels[:, 0]).astype(int) + du
+            v = np.round(pixels[:, 1]).astype(int) + dv
+            inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+            image[v[inside], u[inside]] = colour
+    return image

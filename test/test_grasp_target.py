@@ -129,3 +129,18 @@ def test_quaternion_against_scipy() -> None:
         expected = Rotation.from_matrix(R).as_quat()
         assert q[3] >= 0 and np.isclose(np.linalg.norm(q), 1)
         assert np.allclose(q, expected, atol=1e-9) or np.allclose(q, -expected, atol=1e-9)
+
+
+@pytest.mark.parametrize('strategy', ['highest_centroid', 'seal_aware'])
+def test_a_high_surface_beside_the_table_is_not_a_target(strategy: str) -> None:
+    rng = np.random.default_rng(5)
+    xyz, labels = _scene(rng)
+    x, y = np.eye(3)[:2]
+    chair = _patch(rng, (0.5, 0.0, 0.6), x, y, (0.15, 0.15), 2000)  # higher than any box
+    xyz = np.concatenate([xyz, chair])
+    labels = np.concatenate([labels, np.full(len(chair), 6)])
+    selection = select_grasp(xyz, labels, GraspConfig(strategy=strategy))
+    assert selection.best.cluster == 3
+    assert {s.label: s.reason for s in selection.skipped}[6] == 'not over the table'
+    anywhere = GraspConfig(strategy=strategy, over_table_only=False)
+    assert select_grasp(xyz, labels, anywhere).best.cluster == 6

@@ -31,6 +31,8 @@ class GraspConfig:
     max_tilt_deg : a candidate's normal is at most this far from the table's normal.
     min_height_m : a candidate lies at least this far above the table plane.
     max_plane_rms_m : clusters whose points lie farther (RMS) from their plane are not planar.
+    over_table_only : a candidate's point must lie over the table: inside the convex hull of
+        the table cluster's points projected onto the table plane (not the chair beside it).
     edge_margin_m : seal_aware: the rim stays at least this far inside the cluster's edge.
     max_footprint_rms_m : seal_aware: RMS of the points under the cup about their plane.
     max_rim_step_m : seal_aware: the rim's sectors (median height of each twelfth of the
@@ -52,6 +54,7 @@ class GraspConfig:
     max_tilt_deg: float = 30.0
     min_height_m: float = 0.01
     max_plane_rms_m: float = 0.004
+    over_table_only: bool = True
     edge_margin_m: float = 0.003
     max_footprint_rms_m: float = 0.0025
     max_rim_step_m: float = 0.003
@@ -63,6 +66,8 @@ class GraspConfig:
     max_candidates_per_cluster: int = 8
 
     def __post_init__(self) -> None:
+        if not isinstance(self.over_table_only, bool):
+            fail(self, 'over_table_only', 'true or false')
         if self.strategy not in STRATEGIES:
             fail(self, 'strategy', f'one of {", ".join(STRATEGIES)}')
         if not (is_int(self.min_cluster_points) and self.min_cluster_points >= 3):

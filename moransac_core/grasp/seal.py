@@ -111,14 +111,29 @@ def _rim_step(offset: np.ndarray, residual: np.ndarray, radius: float) -> float:
     return float(np.ptp(medians)) if len(medians) >= _RIM_SECTORS // 2 else np.inf
 
 
+def _plane_coordinates(points: np.ndarray, centroid: np.ndarray,
+                       rotation: np.ndarray) -> np.ndarray:
+    """
+    In-plane coordinates of ``points`` (N, 3) seen from the camera at the origin, each moved
+    along its viewing ray onto the cluster's plane: depth noise and quantisation move points
+    along their rays, so this puts them back on the even pixel grid (quantised depth would
+    otherwise pile them in rows of equal depth with empty strips between).
+    """
+    normal = rotation[:, 2]
+    along = points @ normal
+    safe = np.abs(along) > 1e-9 * np.linalg.norm(points, axis=1)
+    scale = np.where(safe, (centroid @ normal) / np.where(safe, along, 1.0), 1.0)
+    return (points * scale[:, None] - centroid) @ rotation[:, :2]
+
+
 def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
               config: GraspConfig) -> CupSpots:
     """
-    Cup spots on a cluster of ``points`` (N, 3) with plane frame ``rotation`` (columns
-    ``a1, a2, n``) through ``centroid``; see the module docstring.
+    Cup spots on a cluster of ``points`` (N, 3, camera frame) with plane frame ``rotation``
+    (columns ``a1, a2, n``) through ``centroid``; see the module docstring.
     """
     radius = config.cup_radius_m
-    uv = (points - centroid) @ rotation[:, :2]
+    uv = _plane_coordinates(points, centroid, rotation)
     clearance, origin, cell = edge_clearance(uv)
     needed = radius + config.edge_margin_m
     best = float(clearance.max(initial=0.0))

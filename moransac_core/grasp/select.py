@@ -2,8 +2,9 @@
 The suction target of a labelled cloud, by either strategy of :data:`STRATEGIES`.
 
 Both start from the paper's reading of the scene: the table is the largest cluster, and a
-cluster may be picked when it is big enough, planar, nearly parallel to the table and above
-it; every other cluster is skipped with its reason.
+cluster may be picked when it is big enough, planar, nearly parallel to the table, above it
+and over it (inside the table's outline, not on a chair beside it); every other cluster is
+skipped with its reason.
 
 * ``highest_centroid`` (the paper's rule): one candidate per cluster, its centroid, approached
   along its plane normal; the score is the height above the table.
@@ -24,6 +25,9 @@ from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import GraspConfig
 from moransac_core.grasp.seal import clearance_score, cup_spots, max_tilt_cos, tilt_cos
 from moransac_core.io.frames import Frame
+
+_HULL_SAMPLE = 5000
+_HULL_MARGIN_M = 0.005
 
 __all__ = ['GraspChoice', 'GraspSelection', 'SkippedCluster', 'select_grasp',
            'select_grasp_in_frame']
@@ -118,6 +122,26 @@ def _eligible(clusters: ClusterSet, table: int, config: GraspConfig,
     return keep, skipped, heights
 
 
+class _TableHull:
+    """The table cluster's outline: the convex hull of its points in the table plane."""
+
+    def __init__(self, points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray) -> None:
+        from scipy.spatial import ConvexHull, QhullError
+
+        self.centroid, self.axes = centroid, rotation[:, :2]
+        step = max(1, len(points) // _HULL_SAMPLE)
+        try:
+            self.equations = ConvexHull((points[::step] - centroid) @ self.axes).equations
+        except (QhullError, ValueError):  # degenerate: do not restrict
+            self.equations = np.zeros((0, 3))
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(K,) whether each of ``points`` (K, 3) lies over the table."""
+        uv = (np.atleast_2d(points) - self.centroid) @ self.axes
+        return np.all(uv @ self.equations[:, :2].T + self.equations[:, 2] <= _HULL_MARGIN_M,
+                      axis=1)
+
+
 def _centroid_candidates(clusters: ClusterSet, keep: list[int],
                          heights: np.ndarray) -> GraspCandidates:
     index = np.asarray(keep, np.int64)
@@ -180,8 +204,16 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
         skipped += more
     else:
         candidates = _centroid_candidates(clusters, keep, heights)
-    candidates = candidates.sort_by_score()
     table_label = int(clusters.labels[table])
+    if config.over_table_only and len(candidates):
+        hull = _TableHull(xyz[labels == table_label], clusters.centroids[table],
+                          clusters.rotations[table])
+        over = hull.contains(candidates.point)
+        for label in np.unique(candidates.cluster[~over]):
+            if not np.any(over & (candidates.cluster == label)):
+                skipped.append(SkippedCluster(int(label), 'not over the table'))
+        candidates = candidates.take(over)
+    candidates = candidates.sort_by_score()
     if not len(candidates):
         reason = (f'no cluster to pick besides the table (label {table_label})' if not skipped
                   else f'all {len(skipped)} clusters skipped; first: label '
