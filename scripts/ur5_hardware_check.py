@@ -31,7 +31,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'robot.yaml'
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    parser.add_argument('--ip', help='controller address (default: driver.ip of the config)')
+    parser.add_argument('--ip', help='controller address (default: robot.ip of the config)')
     parser.add_argument('--config', type=Path, default=DEFAULT_CONFIG,
                         help='robot YAML (default: %(default)s)')
     parser.add_argument('--enable-motion', action='store_true',
