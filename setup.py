@@ -28,6 +28,8 @@ setup(
     package_data={'moransac_core': ['weights/*.pt']},
     zip_safe=False,
     python_requires='>=3.10',
+    # A real UR5 (moransac_core.robot.UrRtdeRobot); imported only when one is connected.
+    extras_require={'robot': ['ur_rtde>=1.5,<2']},
     maintainer='moransac developers',
     maintainer_email='moransac@example.com',
     description='Multi-Object RANSAC plane clustering and suction grasping (ROS 2 Jazzy)',

@@ -1,6 +1,8 @@
 """
 ``make demo``'s ROS half: the lab frames as a RealSense-like bag, replayed through the
-segmenter and grasp_planner over DDS; overlays, grasp poses and a summary come out.
+segmenter and grasp_planner over DDS; overlays, grasp poses and a summary come out, and at the
+end one ``~/pick`` call on the planner's simulated arm in dry run (the plan of a pick from the
+last frame, checked against the workspace; nothing moves).
 
     python -m moransac_ros.demo --out out/demo/ros [--method NAME] [--bag DIR] [--rate 0.5]
 
@@ -81,8 +83,22 @@ def _draw_target(image: np.ndarray, u: float, v: float, radius: int = 7) -> None
     image[distance <= 1.5] = 255
 
 
+def call_pick(probe: Probe, timeout_s: float = 30.0) -> dict:
+    """Call ``/grasp_planner/pick`` once; its answer as ``{success, message}``."""
+    from std_srvs.srv import Trigger
+
+    client = probe.node.create_client(Trigger, '/grasp_planner/pick')
+    if not probe.spin_until(client.service_is_ready, 10):
+        return {'success': False, 'message': 'the service did not come up'}
+    future = client.call_async(Trigger.Request())
+    if not probe.spin_until(future.done, timeout_s):
+        return {'success': False, 'message': f'no answer within {timeout_s} s'}
+    return {'success': bool(future.result().success), 'message': future.result().message}
+
+
 def write_outputs(out: Path, method: str, frames: list[tuple[str, Frame]],
-                  received: dict, period_s: float, segmenter_log: str) -> dict:
+                  received: dict, period_s: float, segmenter_log: str,
+                  pick: dict | None = None) -> dict:
     """Overlay PNGs, ``grasp_poses.json`` and ``summary.md`` / ``summary.json``."""
     by_stamp = {START_NS + round(i * period_s * 1e9): item for i, item in enumerate(frames)}
     poses = {stamp_to_ns(r.msg.header.stamp): r.msg.pose for r in
@@ -118,13 +134,16 @@ def write_outputs(out: Path, method: str, frames: list[tuple[str, Frame]],
     counts = dict(zip(('paired', 'segmented', 'dropped', 'malformed'),
                       map(int, match.groups()), strict=True)) if match else {}
     summary = {'method': method, 'frames_in_bag': len(frames), 'clouds': len(rows),
-               'grasp_poses': len(poses), 'segmenter': counts, 'frames': rows}
+               'grasp_poses': len(poses), 'segmenter': counts, 'pick_service': pick,
+               'frames': rows}
     (out / 'summary.json').write_text(json.dumps(summary, indent=1))
     (out / 'grasp_poses.json').write_text(json.dumps(
         {row['frame']: row['grasp'] for row in rows}, indent=1))
     lines = [f'# moransac ROS demo: {method}, {len(frames)} lab frames replayed over DDS', '',
              f'{len(rows)} cluster clouds and {len(poses)} grasp poses came back; segmenter: '
              f'{counts}.', '',
+             *([f'`~/pick` on the simulated arm, dry run: {pick["message"]}', '']
+               if pick else []),
              '| frame | planes | coverage | median plane RMS (mm) | grasp (x, y, z) m | overlay |',
              '|---|---:|---:|---:|---|---|']
     for row in rows:
@@ -156,7 +175,9 @@ def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
     with Probe(topics, domain_id) as probe:
         segmenter = NodeProcess('segmenter', domain_id, log_dir=logs,
                                 params={'method': method, **IMAGE_DEPTH_OVERRIDES})
-        planner = NodeProcess('grasp_planner', domain_id, log_dir=logs)
+        # Bag time on /clock: clouds stamped in the bag count as captured with the arm at rest.
+        planner = NodeProcess('grasp_planner', domain_id, log_dir=logs,
+                              params={'use_sim_time': True})
         try:
             deadline = time.monotonic() + 120
             while 'warmed up' not in segmenter.log:
@@ -165,7 +186,8 @@ def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
                     return 1
                 probe.spin_for(0.2)
             replay = NodeProcess('replay', domain_id, log_dir=logs,
-                                 params={'bag': bag, 'delay': DISCOVERY_S, 'rate': rate})
+                                 params={'bag': bag, 'delay': DISCOVERY_S, 'rate': rate,
+                                         'clock': True})
             while replay.alive():
                 probe.spin_for(0.2)
             if replay.stop() != 0:
@@ -174,12 +196,14 @@ def run_demo(out: Path, frames_dir: Path, bag: Path | None, method: str | None,
             probe.spin_until(lambda: len(probe.received['/moransac/grasp_pose'])
                              >= len(frames), 30)
             probe.spin_for(1.0)
+            pick = call_pick(probe)
         finally:
             segmenter.stop()
             planner.stop()
-    summary = write_outputs(out, method, frames, probe.received, period_s, segmenter.log)
+    summary = write_outputs(out, method, frames, probe.received, period_s, segmenter.log, pick)
     print(f'ROS demo: {summary["clouds"]} of {len(frames)} frames segmented by {method} over '
-          f'DDS, {summary["grasp_poses"]} grasp poses; see {out / "summary.md"}')
+          f'DDS, {summary["grasp_poses"]} grasp poses; ~/pick (dry run): {pick["message"]}; '
+          f'see {out / "summary.md"}')
     if summary['clouds'] < len(frames):
         print(f'ROS demo: {len(frames) - summary["clouds"]} frames dropped (the node drops '
               'frames it cannot keep up with); try a lower --rate', file=sys.stderr)
