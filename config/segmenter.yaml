@@ -7,6 +7,7 @@ segmenter:
     model_path: ''
     device: cpu
     reliability: reliable
+    diagnostics_period_s: 1.0
     sync:
       tolerance_s: 0.0
     pipeline:

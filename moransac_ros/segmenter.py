@@ -7,6 +7,9 @@ through a latest-frame slot: callbacks never block, a frame still waiting when t
 one arrives is dropped and counted. The worker converts, calls
 :func:`moransac_core.pipeline.segment_frame` and publishes ``/moransac/clusters``
 (PointCloud2, every valid-depth pixel with its label) and ``/moransac/planes`` (MarkerArray).
+Every ``diagnostics_period_s`` it publishes its counts (paired, segmented, dropped, malformed),
+the window's latency (receipt of the completing image to the clouds published) and its
+resident memory on ``/diagnostics`` (:mod:`moransac_ros.diagnostics`).
 """
 
 from __future__ import annotations
@@ -17,11 +20,13 @@ import time
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from moransac_core.bag import RgbdTopics
@@ -34,6 +39,7 @@ from moransac_core.methods import METHODS
 from moransac_core.pipeline import PipelineConfig, segment_frame
 from moransac_core.segmentation import PlaneSegmenter
 from moransac_ros.conversions import ConversionError, labelled_cloud, rgbd_frame, stamp_to_ns
+from moransac_ros.diagnostics import PipelineStats, diagnostic_array
 from moransac_ros.markers import plane_markers
 from moransac_ros.params import ParamSpec, dataclass_from_params, declare_parameters
 from moransac_ros.params import specs_from_dataclass as from_dataclass
@@ -43,6 +49,7 @@ from moransac_ros.sync import LatestSlot, StampPairer
 
 CLUSTERS_TOPIC = '/moransac/clusters'
 PLANES_TOPIC = '/moransac/planes'
+DIAGNOSTICS_TOPIC = '/diagnostics'
 LOG_PERIOD_S = 5.0
 INFO_WAIT_S = 0.5
 """How long a frame paired before any camera_info waits for one before it is skipped."""
@@ -68,6 +75,8 @@ def segmenter_specs() -> list[ParamSpec]:
                   choices=tuple(RELIABILITY), read_only=True),
         ParamSpec('sync.tolerance_s', 0.0, 'Colour and depth pair when their stamps differ '
                   'by at most this; 0: exact stamps.', 0.0, 1.0),
+        ParamSpec('diagnostics_period_s', 1.0, 'Period of the /diagnostics status (counts, '
+                  'latency, memory); 0: none.', 0.0, 3600.0, read_only=True),
         *from_dataclass('pipeline', PipelineConfig,
                         {'num_points': (64, 1_000_000), 'normals_knn': (3, 200),
                          'seed': (0, 2**31 - 1)}),
@@ -113,7 +122,8 @@ class SegmenterNode(Node):
         qos = input_qos(self._values['reliability'])
         overrides = QoSOverridingOptions.with_default_policies()
         self._pairer: StampPairer[Image, Image] = StampPairer(self._tolerance_ns())
-        self._slot: LatestSlot[tuple[Image, Image, CameraInfo | None]] = LatestSlot()
+        self._slot: LatestSlot[tuple[Image, Image, CameraInfo | None, float]] = LatestSlot()
+        self._stats = PipelineStats()
         self._info: CameraInfo | None = None
         self._info_seen = threading.Event()
         self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0}
@@ -126,6 +136,10 @@ class SegmenterNode(Node):
                                  qos_overriding_options=overrides)
         self._clusters = self.create_publisher(PointCloud2, CLUSTERS_TOPIC, output_qos())
         self._planes = self.create_publisher(MarkerArray, PLANES_TOPIC, output_qos())
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                  output_qos(depth=10))
+        if self._values['diagnostics_period_s'] > 0:
+            self.create_timer(self._values['diagnostics_period_s'], self._publish_diagnostics)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='segmenter-worker',
                                         daemon=True)
@@ -159,7 +173,7 @@ class SegmenterNode(Node):
     def _offer(self, pair: tuple[Image, Image] | None) -> None:
         if pair is not None:
             self._counts['paired'] += 1
-            self._slot.put((*pair, self._info))
+            self._slot.put((*pair, self._info, time.monotonic()))
 
     def _tolerance_ns(self) -> int:
         return round(self._values['sync.tolerance_s'] * 1e9)
@@ -182,7 +196,8 @@ class SegmenterNode(Node):
             if item is not None:
                 self._process(*item)
 
-    def _process(self, color: Image, depth: Image, info: CameraInfo | None) -> None:
+    def _process(self, color: Image, depth: Image, info: CameraInfo | None,
+                 arrived_s: float) -> None:
         stamp = color.header.stamp
         if info is None:
             # The first camera_info can be taken by the executor just after the images it
@@ -206,10 +221,19 @@ class SegmenterNode(Node):
                                               header))
         self._planes.publish(plane_markers(summarize_clusters(xyz, labels), header))
         seconds = time.perf_counter() - start
+        self._stats.latency(time.monotonic() - arrived_s)
         self._counts['segmented'] += 1
         self._busy_s += seconds
         self.get_logger().info(f'{result.planes.shape[0]} planes in {seconds * 1e3:.0f} ms',
                                throttle_duration_sec=LOG_PERIOD_S)
+
+    def _publish_diagnostics(self) -> None:
+        c = self._counts
+        snapshot = self._stats.snapshot(c['paired'], c['segmented'], self._slot.dropped,
+                                        c['malformed'], self._pairer.unpaired,
+                                        self._pairer.pending)
+        header = Header(stamp=self.get_clock().now().to_msg())
+        self._diagnostics.publish(diagnostic_array(snapshot, header))
 
     def summary(self) -> str:
         """One line of frame counts."""

@@ -41,6 +41,11 @@ class StampPairer(Generic[A, B]):
         self._second: deque[_Pending[B]] = deque(maxlen=history)
         self.unpaired = 0
 
+    @property
+    def pending(self) -> int:
+        """Unpaired items held now (at most ``2 * history``)."""
+        return len(self._first) + len(self._second)
+
     def add_first(self, stamp_ns: int, item: A) -> tuple[A, B] | None:
         """Add an item of the first stream; return ``(first, second)`` when paired."""
         partner = self._match(stamp_ns, self._second)

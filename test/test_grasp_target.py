@@ -139,7 +139,10 @@ def test_a_high_surface_beside_the_table_is_not_a_target(strategy: str) -> None:
     chair = _patch(rng, (0.5, 0.0, 0.6), x, y, (0.15, 0.15), 2000)  # higher than any box
     xyz = np.concatenate([xyz, chair])
     labels = np.concatenate([labels, np.full(len(chair), 6)])
+    # The table in two pieces (as objects cut it): box 3 lies over the smaller one.
+    labels[(labels == 1) & (xyz[:, 0] > 0.1)] = 8
     selection = select_grasp(xyz, labels, GraspConfig(strategy=strategy))
+    assert selection.table_label == 1
     assert selection.best.cluster == 3
     assert {s.label: s.reason for s in selection.skipped}[6] == 'not over the table'
     anywhere = GraspConfig(strategy=strategy, over_table_only=False)

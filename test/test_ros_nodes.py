@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from helpers import analytic_frame
 from rosgraph_msgs.msg import Clock
@@ -88,9 +89,11 @@ def pipeline_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
     good = _write_pipeline_bag(folder / 'bag')
     domain = _domain_id()
     topics = {'/moransac/clusters': PointCloud2, '/moransac/planes': MarkerArray,
-              '/moransac/grasp_pose': PoseStamped, '/moransac/grasp_marker': Marker}
+              '/moransac/grasp_pose': PoseStamped, '/moransac/grasp_marker': Marker,
+              '/diagnostics': DiagnosticArray}
     with Probe(topics, domain) as probe:
-        segmenter = NodeProcess('segmenter', domain, params=SEGMENTER, log_dir=folder)
+        segmenter = NodeProcess('segmenter', domain, log_dir=folder,
+                                params={**SEGMENTER, 'diagnostics_period_s': 0.25})
         planner = NodeProcess('grasp_planner', domain, log_dir=folder)
         try:
             _wait_for_log(segmenter, 'warmed up', 90)
@@ -186,6 +189,19 @@ def test_segmenter_survives_malformed_messages(pipeline_run: dict) -> None:
     assert 'skipping frame' in log and 'no camera_info received yet' in log
     assert '7 frames paired, 4 segmented, 0 stale dropped, 3 malformed skipped' in log
     assert 'Traceback' not in log
+
+
+def test_diagnostics_count_the_frames(pipeline_run: dict) -> None:
+    statuses = [r.msg.status[0] for r in pipeline_run['received']['/diagnostics']]
+    assert statuses and all(s.name == 'moransac: segmenter' for s in statuses)
+    last = {kv.key: float(kv.value) for kv in statuses[-1].values}
+    assert (last['frames_paired'], last['frames_segmented'], last['frames_malformed']) == (
+        7, 4, 3)
+    assert last['frames_dropped'] == 0 and last['images_pending'] <= 10
+    assert 0 < last['rss_mb'] < 8000
+    assert max(float(next(kv.value for kv in s.values if kv.key == 'latency_ms_median'))
+               for s in statuses) > 0
+    assert all(s.level == DiagnosticStatus.OK for s in statuses)
 
 
 def test_replay_options_on_an_mcap_bag(tmp_path: Path) -> None:

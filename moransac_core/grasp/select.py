@@ -3,8 +3,9 @@ The suction target of a labelled cloud, by either strategy of :data:`STRATEGIES`
 
 Both start from the paper's reading of the scene: the table is the largest cluster, and a
 cluster may be picked when it is big enough, planar, nearly parallel to the table, above it
-and over it (inside the table's outline, not on a chair beside it); every other cluster is
-skipped with its reason.
+and over it (inside the outline of the table's plane: the convex hull of every cluster within
+5 degrees and 1 cm of it, since objects cut the table into pieces; not on a chair beside it);
+every other cluster is skipped with its reason.
 
 * ``highest_centroid`` (the paper's rule): one candidate per cluster, its centroid, approached
   along its plane normal; the score is the height above the table.
@@ -15,6 +16,7 @@ skipped with its reason.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +30,8 @@ from moransac_core.io.frames import Frame
 
 _HULL_SAMPLE = 5000
 _HULL_MARGIN_M = 0.005
+_COPLANAR_COS = math.cos(math.radians(5.0))
+_COPLANAR_M = 0.01
 
 __all__ = ['GraspChoice', 'GraspSelection', 'SkippedCluster', 'select_grasp',
            'select_grasp_in_frame']
@@ -206,8 +210,12 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
         candidates = _centroid_candidates(clusters, keep, heights)
     table_label = int(clusters.labels[table])
     if config.over_table_only and len(candidates):
-        hull = _TableHull(xyz[labels == table_label], clusters.centroids[table],
-                          clusters.rotations[table])
+        # The table is often cut into pieces by the objects on it: its outline is that of
+        # every cluster in its plane.
+        coplanar = (tilt_cos(clusters.normals, clusters.normals[table]) >= _COPLANAR_COS) & (
+            np.abs(heights) <= _COPLANAR_M)
+        hull = _TableHull(xyz[np.isin(labels, clusters.labels[coplanar])],
+                          clusters.centroids[table], clusters.rotations[table])
         over = hull.contains(candidates.point)
         for label in np.unique(candidates.cluster[~over]):
             if not np.any(over & (candidates.cluster == label)):
