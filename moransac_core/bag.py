@@ -234,13 +234,19 @@ class BagWriter:
             QosReliability,
             QosTime,
         )
+        from rosbags.rosbag2 import WriterError
+        from rosbags.typesys import TypesysError
 
         never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
         qos = Qos(QosHistory.KEEP_LAST, 10,
                   QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
                   QosDurability.VOLATILE, never, never, QosLiveliness.AUTOMATIC, never, False)
-        self._connections[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=typestore(), offered_qos_profiles=[qos])
+        try:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=typestore(), offered_qos_profiles=[qos])
+        except (TypesysError, WriterError) as exc:
+            raise BagError(f'{self.path}: cannot add topic {topic} of type {msgtype} '
+                           f'({_first_line(exc)})') from exc
 
     def write(self, topic: str, timestamp_ns: int, message: Any) -> None:
         """Serialise a typestore ``message`` and write it on ``topic``."""
@@ -251,6 +257,8 @@ class BagWriter:
 
     def write_raw(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         """Write raw CDR ``data`` on an added ``topic``."""
+        if topic not in self._connections:
+            raise BagError(f'{self.path}: topic {topic} was not added before write_raw')
         self._writer.write(self._connections[topic], int(timestamp_ns), data)
 
     def close(self) -> None:

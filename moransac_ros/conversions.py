@@ -99,11 +99,14 @@ def image_to_numpy(msg: Image) -> np.ndarray:
     if data.size != step * height:
         raise ConversionError(f'{msg.encoding} image of {width}x{height} with step {step} '
                               f'needs {step * height} bytes, got {data.size}')
-    rows = data.reshape(height, step)[:, :row_bytes]
-    order = '>' if msg.is_bigendian else '<'
-    pixels = np.ascontiguousarray(rows).view(dtype.newbyteorder(order))
-    pixels = pixels.astype(dtype, copy=False)  # native order
-    return pixels.reshape((height, width, channels) if channels > 1 else (height, width))
+    try:
+        rows = data.reshape(height, step)[:, :row_bytes]
+        order = '>' if msg.is_bigendian else '<'
+        pixels = np.ascontiguousarray(rows).view(dtype.newbyteorder(order))
+        pixels = pixels.astype(dtype, copy=False)  # native order
+        return pixels.reshape((height, width, channels) if channels > 1 else (height, width))
+    except (ValueError, TypeError, MemoryError) as exc:  # a last resort: checked above
+        raise ConversionError(f'malformed {msg.encoding} image ({exc})') from exc
 
 
 def numpy_to_image(array: np.ndarray, encoding: str, *, header: Header | None = None,
@@ -162,7 +165,9 @@ def camera_info_to_intrinsics(msg: CameraInfo) -> np.ndarray:
     if K.shape != (9,) or not np.isfinite(K).all():
         raise ConversionError('camera_info k must hold 9 finite numbers')
     K = K.reshape(3, 3)
-    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(np.linalg.det(K)) < 1e-9:
+    with np.errstate(over='ignore', invalid='ignore'):  # det of huge entries: inf
+        determinant = abs(np.linalg.det(K))
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or determinant < 1e-9:
         raise ConversionError('camera_info k is singular or has non-positive focal lengths')
     return K
 
@@ -173,12 +178,21 @@ def camera_info_to_intrinsics(msg: CameraInfo) -> np.ndarray:
 def _cloud_dtype(msg: PointCloud2) -> np.dtype:
     names, formats, offsets = [], [], []
     order = '>' if msg.is_bigendian else '<'
+    point_step = int(msg.point_step)
     for field in msg.fields:
+        if not field.name:
+            raise ConversionError('a point field has an empty name')
+        if field.name in names:
+            raise ConversionError(f'point field {field.name!r} appears twice')
         if field.datatype not in _FIELD_DTYPES:
             raise ConversionError(f'point field {field.name!r} has unknown datatype '
                                   f'{field.datatype}')
         base = _FIELD_DTYPES[field.datatype].newbyteorder(order)
         count = max(int(field.count), 1)
+        if int(field.offset) + count * base.itemsize > point_step:
+            raise ConversionError(f'point field {field.name!r} ({count} x {base.itemsize} bytes '
+                                  f'at offset {field.offset}) does not fit point_step '
+                                  f'{point_step}')
         names.append(field.name)
         formats.append(base if count == 1 else np.dtype((base, (count,))))
         offsets.append(int(field.offset))
@@ -200,6 +214,8 @@ def pointcloud2_to_array(msg: PointCloud2) -> np.ndarray:
     dtype = _cloud_dtype(msg)
     height, width = int(msg.height), int(msg.width)
     point_step, row_step = int(msg.point_step), int(msg.row_step)
+    if point_step == 0 and width > 0:
+        raise ConversionError(f'cloud of width {width} has point_step 0')
     if row_step < width * point_step:
         raise ConversionError(f'cloud row_step {row_step} is less than width {width} x '
                               f'point_step {point_step}')
@@ -207,14 +223,17 @@ def pointcloud2_to_array(msg: PointCloud2) -> np.ndarray:
     if data.size != row_step * height:
         raise ConversionError(f'cloud of {width}x{height} with row_step {row_step} needs '
                               f'{row_step * height} bytes, got {data.size}')
-    rows = np.ascontiguousarray(data.reshape(height, row_step)[:, :width * point_step])
-    points = rows.view(dtype).reshape(height, width)
-    native = np.dtype([(name, points.dtype.fields[name][0].newbyteorder('='))
-                       for name in dtype.names])
-    out = np.empty(points.shape, native)
-    for name in dtype.names:
-        out[name] = points[name]
-    return out if height > 1 else out.reshape(width)
+    try:
+        rows = np.ascontiguousarray(data.reshape(height, row_step)[:, :width * point_step])
+        points = rows.view(dtype).reshape(height, width)
+        native = np.dtype([(name, points.dtype.fields[name][0].newbyteorder('='))
+                           for name in dtype.names])
+        out = np.empty(points.shape, native)
+        for name in dtype.names:
+            out[name] = points[name]
+    except (ValueError, TypeError, MemoryError) as exc:  # a last resort: checked above
+        raise ConversionError(f'malformed cloud ({exc})') from exc
+    return out if height > 1 else out.reshape(-1)
 
 
 def array_to_pointcloud2(points: np.ndarray, header: Header | None = None) -> PointCloud2:

@@ -49,10 +49,15 @@ def replay_specs() -> list[ParamSpec]:
 def message_class(msgtype: str) -> Any:
     """The Python class of ``pkg/msg/Name``; ConfigError when it is not installed."""
     package, _, name = msgtype.replace('/msg/', '/').partition('/')
+    if not (package.isidentifier() and name.isidentifier()):
+        raise ConfigError(f'message type {msgtype!r} is not a pkg/msg/Name type name')
     try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
+        cls = getattr(importlib.import_module(f'{package}.msg'), name)
     except (ImportError, AttributeError) as exc:
         raise ConfigError(f'message type {msgtype} is not installed') from exc
+    if not (isinstance(cls, type) and hasattr(cls, 'get_fields_and_field_types')):
+        raise ConfigError(f'message type {msgtype} is not a ROS message')
+    return cls
 
 
 class ReplayNode(Node):

@@ -23,6 +23,11 @@ import numpy as np
 
 from moransac_core.errors import FrameError
 
+MAX_DEPTH_M = 1000.0
+"""Depth beyond this is refused as implausible (wrong units or ``depth_scale``)."""
+
+_INT32 = np.iinfo(np.int32)
+
 
 @dataclass
 class Frame:
@@ -49,12 +54,18 @@ def _depth_to_metres(depth: np.ndarray, scale: float | None, where: str) -> np.n
             raise FrameError(f'{where}: integer depth needs depth_scale (metres per unit)')
         if not np.isfinite(scale) or scale <= 0:
             raise FrameError(f'{where}: depth_scale must be positive and finite, got {scale}')
-        return depth.astype(np.float32) * np.float32(scale)
+        with np.errstate(over='ignore'):
+            metres = depth.astype(np.float32) * np.float32(scale)
+        if np.isinf(metres).any():
+            raise FrameError(f'{where}: depth x depth_scale {scale:g} overflows float32 metres')
+        metres[metres < 0] = 0.0  # a negative reading is invalid, as in float depth
+        return metres
     if not np.issubdtype(depth.dtype, np.floating):
         raise FrameError(f'{where}: depth dtype {depth.dtype} is neither float nor uint16')
-    depth = depth.astype(np.float32, copy=True)
+    with np.errstate(over='ignore'):
+        depth = depth.astype(np.float32, copy=True)
     if np.isinf(depth).any():
-        raise FrameError(f'{where}: depth contains infinite values')
+        raise FrameError(f'{where}: depth contains infinite values (or values beyond float32)')
     depth[~np.isfinite(depth) | (depth < 0)] = 0.0
     return depth
 
@@ -75,10 +86,19 @@ def validate_frame(frame: Frame, where: str | None = None) -> Frame:
         raise FrameError(f'{where}: depth shape {depth.shape} does not match rgb {rgb.shape[:2]}')
     if K.shape != (3, 3) or not np.isfinite(K).all():
         raise FrameError(f'{where}: K must be a finite (3, 3) matrix, got shape {K.shape}')
-    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(np.linalg.det(K)) < 1e-9:
+    with np.errstate(over='ignore', invalid='ignore'):  # det of huge entries: inf
+        determinant = abs(np.linalg.det(K))
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or determinant < 1e-9:
         raise FrameError(f'{where}: K is singular or has non-positive focal lengths')
-    if not (np.isfinite(depth) & (depth > 0)).any():
+    if np.isinf(depth).any():
+        raise FrameError(f'{where}: depth contains infinite values')
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
         raise FrameError(f'{where}: depth has no valid pixel (all zero or NaN)')
+    deepest = float(depth[valid].max())
+    if deepest > MAX_DEPTH_M:
+        raise FrameError(f'{where}: depth up to {deepest:.3g} m is beyond {MAX_DEPTH_M:g} m '
+                         '(wrong units or depth_scale?)')
     for key in ('labels', 'objects'):
         value = getattr(frame, key)
         if value is None:
@@ -89,6 +109,8 @@ def validate_frame(frame: Frame, where: str | None = None) -> Frame:
             )
         if not np.issubdtype(value.dtype, np.integer):
             raise FrameError(f'{where}: {key} must be an integer array, got {value.dtype}')
+        if value.size and (value.min() < _INT32.min or value.max() > _INT32.max):
+            raise FrameError(f'{where}: {key} values must fit int32')
     if frame.normals is not None and frame.normals.shape != rgb.shape:
         raise FrameError(f'{where}: normals shape {frame.normals.shape} must be (H, W, 3)')
     return frame
@@ -103,32 +125,46 @@ def frame_from_arrays(arrays: dict[str, np.ndarray], name: str) -> Frame:
         scale = float(arrays['depth_scale']) if 'depth_scale' in arrays else None
     except (TypeError, ValueError) as exc:
         raise FrameError(f'{name}: depth_scale must be one number ({exc})') from exc
-    try:
-        K = np.asarray(arrays['K'], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise FrameError(f'{name}: K must be a numeric (3, 3) matrix ({exc})') from exc
     frame = Frame(
         rgb=np.asarray(arrays['rgb']),
         depth_m=_depth_to_metres(np.asarray(arrays['depth']), scale, name),
-        K=K,
-        labels=_optional_int(arrays, 'labels'),
-        objects=_optional_int(arrays, 'objects'),
-        normals=np.asarray(arrays['normals'], np.float32) if 'normals' in arrays else None,
+        K=_real_array(arrays['K'], np.float64, name, 'K must be a numeric (3, 3) matrix'),
+        labels=_optional_int(arrays, 'labels', name),
+        objects=_optional_int(arrays, 'objects', name),
+        normals=(_real_array(arrays['normals'], np.float32, name, 'normals must be numeric')
+                 if 'normals' in arrays else None),
         name=name,
     )
     return validate_frame(frame)
 
 
-def _optional_int(arrays: dict[str, np.ndarray], key: str) -> np.ndarray | None:
+def _real_array(value: object, dtype: type, name: str, what: str) -> np.ndarray:
+    value = np.asarray(value)
+    if np.iscomplexobj(value):
+        raise FrameError(f'{name}: {what}, got complex {value.dtype}')
+    try:
+        with np.errstate(over='ignore'):
+            return value.astype(dtype)
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f'{name}: {what} ({exc})') from exc
+
+
+def _optional_int(arrays: dict[str, np.ndarray], key: str, name: str) -> np.ndarray | None:
     if key not in arrays:
         return None
     value = np.asarray(arrays[key])
-    return value.astype(np.int32) if np.issubdtype(value.dtype, np.integer) else value
+    if not np.issubdtype(value.dtype, np.integer):
+        return value  # validate_frame names the dtype
+    if value.size and (value.min() < _INT32.min or value.max() > _INT32.max):
+        raise FrameError(f'{name}: {key} values must fit int32, got {value.min()}..{value.max()}')
+    return value.astype(np.int32)
 
 
 def load_frame(path: str | Path) -> Frame:
     """Load and validate a frame ``.npz``; any problem raises FrameError naming the file."""
     path = Path(path)
+    if path.is_dir():
+        raise FrameError(f'{path}: is a directory, not a frame .npz file')
     if not path.is_file():
         raise FrameError(f'{path}: no such file')
     try:
@@ -138,8 +174,15 @@ def load_frame(path: str | Path) -> Frame:
         with data:
             arrays = {key: data[key] for key in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-        raise FrameError(f'{path}: not a readable .npz file ({exc})') from exc
+        raise FrameError(f'{path}: not a readable .npz file ({_first_line(exc)})') from exc
+    except MemoryError as exc:  # a member header that claims an enormous shape
+        raise FrameError(f'{path}: an array in the file is too large to load ({exc})') from exc
     return frame_from_arrays(arrays, str(path))
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
 
 
 def save_frame(path: str | Path, frame: Frame, compress: bool = True) -> Path:

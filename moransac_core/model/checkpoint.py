@@ -101,7 +101,20 @@ def save_checkpoint(path: str | os.PathLike[str], model: DPCNet,
     return path
 
 
+def _check_device(device: torch.device | str) -> None:
+    """Refuse a device torch does not know or this machine lacks, before reading the file."""
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError) as error:
+        raise CheckpointError(f'unknown torch device {device!r} (use cpu, cuda or cuda:N)') \
+            from error
+    if parsed.type == 'cuda' and not torch.cuda.is_available():
+        raise CheckpointError(f'torch device {device!r} is not available on this machine '
+                              '(no CUDA)')
+
+
 def _read(path: Path, device: torch.device | str) -> dict[str, Any]:
+    _check_device(device)
     if not path.exists():
         raise CheckpointError(f'checkpoint {path} does not exist')
     if not path.is_file():

@@ -417,7 +417,7 @@ class TrainConfig:
             _check_int(self, 'max_steps', 1)
         if self.epochs is not None:
             _check_number(self, 'epochs', 0.0, low_open=True)
-        _check_int(self, 'seed', 0)
+        _check_int(self, 'seed', 0, 2**63 - 1)  # torch.manual_seed takes an int64
         _check_bool(self, 'autocast_bf16')
         _check_int(self, 'threads', 0)
         if self.device not in DEVICES:
@@ -498,6 +498,9 @@ def load_train_config(yaml_path: str | Path) -> TrainConfig:
     except OSError as error:
         raise ConfigError(f'{path}: cannot read the training config ({error.strerror})') \
             from error
+    except UnicodeDecodeError as error:
+        raise ConfigError(f'{path}: not a text (UTF-8) YAML file ({error.reason} at byte '
+                          f'{error.start})') from error
     try:
         values = yaml.safe_load(text)
     except yaml.YAMLError as error:
