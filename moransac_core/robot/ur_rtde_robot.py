@@ -7,7 +7,15 @@ answering, so every call runs in a daemon thread with a bound (``connect_timeout
 constructors, ``io_timeout_s`` for reads and outputs, a move's estimated duration plus
 ``move_timeout_margin_s`` for ``moveL``); a call past its bound raises
 :class:`~moransac_core.robot.errors.RobotTimeoutError` and marks the link broken (a constructor
-that answers late is disconnected at once). A failed call is diagnosed: protective or
+that answers late is disconnected at once). The thread bound cannot cover ur_rtde's
+constructors on its own: their Python bindings hold the GIL while they connect and handshake,
+so a controller that accepts the connection and then says nothing freezes every thread of the
+process, the one waiting on the bound included. Before each constructor the controller is
+therefore probed in pure Python, bounded by ``connect_timeout_s``: the RTDE port must answer a
+protocol-version request, and for the control interface the dashboard must greet; a silent or
+absent controller raises before ur_rtde is called. (A controller that answers the probe and
+stalls a moment later can still freeze the process: the probe narrows the window, it cannot
+close it. See docs/UR_EMULATOR.md.) A failed call is diagnosed: protective or
 emergency stop :class:`~moransac_core.robot.errors.ProtectiveStopError`, lost link
 :class:`~moransac_core.robot.errors.RobotConnectionError`, anything else
 :class:`~moransac_core.robot.errors.RobotError`.
@@ -20,7 +28,10 @@ takes the arm) and the IO interface are not even constructed.
 
 from __future__ import annotations
 
+import importlib.machinery
 import logging
+import socket
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -41,11 +52,15 @@ from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import check_motion, check_pose
 from moransac_core.robot.sim import move_duration_s
 
-__all__ = ['UrRtdeRobot', 'import_rtde']
+__all__ = ['UrRtdeRobot', 'import_rtde', 'probe_controller']
 
 log = logging.getLogger(__name__)
 
 _PROTECTIVE_STOP_BIT = 2
+RTDE_PORT = 30004
+DASHBOARD_PORT = 29999
+# An RTDE 'V' (request protocol version) package asking for version 2: size 5, type 86, 2.
+_RTDE_VERSION_REQUEST = struct.pack('>HBH', 5, ord('V'), 2)
 _EMERGENCY_STOP_BITS = (5, 6, 7)  # system, robot, any emergency stop
 
 
@@ -59,6 +74,44 @@ def import_rtde() -> tuple[ModuleType, ModuleType, ModuleType]:
         raise DriverMissingError(f'the ur_rtde backend needs ur_rtde ({error}); '
                                  'pip install ur_rtde') from error
     return rtde_control, rtde_receive, rtde_io
+
+
+def _is_compiled(module: ModuleType) -> bool:
+    """True for a compiled extension module (the real ur_rtde), not a test's fake."""
+    path = getattr(module, '__file__', None) or ''
+    return path.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES))
+
+
+def probe_controller(ip: str, timeout_s: float, dashboard: bool = False) -> None:
+    """
+    Check in pure Python, within ``timeout_s`` per port, that the controller answers.
+
+    The RTDE port must answer a protocol-version request with a package of the same type; with
+    ``dashboard`` the dashboard server must send its greeting line. Raises
+    RobotTimeoutError when a port accepts and stays silent, RobotConnectionError when it
+    refuses, closes or answers garbage.
+    """
+    checks = [('RTDE', RTDE_PORT)] + ([('dashboard', DASHBOARD_PORT)] if dashboard else [])
+    for name, port in checks:
+        try:
+            with socket.create_connection((ip, port), timeout=timeout_s) as conn:
+                conn.settimeout(timeout_s)
+                if port == RTDE_PORT:
+                    conn.sendall(_RTDE_VERSION_REQUEST)
+                    reply = conn.recv(3)
+                    ok = len(reply) == 3 and reply[2] == ord('V')
+                else:
+                    reply = conn.recv(64)
+                    ok = bool(reply)
+        except TimeoutError as error:
+            raise RobotTimeoutError(f'{name} port {ip}:{port}: no answer within '
+                                    f'{timeout_s:.3g} s (ur_rtde would hang here)') from error
+        except OSError as error:
+            raise RobotConnectionError(f'{name} port {ip}:{port}: '
+                                       f'{error.strerror or error}') from error
+        if not ok:
+            raise RobotConnectionError(f'{name} port {ip}:{port}: the controller closed the '
+                                       'connection or answered something else')
 
 
 def _disconnect_quietly(interface: Any) -> None:
@@ -78,6 +131,10 @@ class UrRtdeRobot(Robot):
     safety : every move is checked against it before it is sent (or logged in dry run).
 
     """
+
+    #: Probe the controller before each ur_rtde constructor (:func:`probe_controller`);
+    #: None: when ur_rtde is the compiled package (a test's fake modules need no probe).
+    preflight: bool | None = None
 
     def __init__(self, config: RobotConfig | None = None,
                  safety: SafetyConfig | None = None) -> None:
@@ -221,6 +278,9 @@ class UrRtdeRobot(Robot):
     def _open(self, control_mod: ModuleType, receive_mod: ModuleType,
               io_mod: ModuleType) -> None:
         cfg = self.config
+        probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
+        if probe:
+            probe_controller(cfg.ip, cfg.connect_timeout_s, dashboard=not cfg.dry_run)
         self._receive = self._construct('RTDEReceiveInterface', receive_mod.RTDEReceiveInterface,
                                         cfg.ip, cfg.rtde_frequency_hz)
         if cfg.dry_run:
@@ -231,7 +291,11 @@ class UrRtdeRobot(Robot):
                            cfg.ur_cap_port)
         else:
             args = (cfg.ip, cfg.rtde_frequency_hz)
+        if probe:
+            probe_controller(cfg.ip, cfg.connect_timeout_s)
         self._control = self._construct('RTDEControlInterface', control, *args)
+        if probe:
+            probe_controller(cfg.ip, cfg.connect_timeout_s)
         self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
 
     def _construct(self, what: str, cls: Callable[..., Any], *args: Any) -> Any:

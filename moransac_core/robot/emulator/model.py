@@ -1,0 +1,235 @@
+"""
+The emulated controller's state: the arm's pose and its linear moves, IO, registers, safety
+bits, and the suction cup's vacuum sensor.
+
+Pure Python; :class:`~moransac_core.robot.emulator.server.UrEmulator` holds one
+:class:`ControllerState` under its lock and advances it from its tick thread.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+__all__ = ['ControllerState', 'LinearMove', 'VacuumModel', 'trapezoid_duration_s']
+
+#: safety_status_bits of the RTDE guide.
+SAFETY_NORMAL_BIT = 0
+SAFETY_PROTECTIVE_STOP_BIT = 2
+#: robot_status_bits: power on, program running.
+STATUS_POWER_ON_BIT = 0
+STATUS_PROGRAM_RUNNING_BIT = 1
+ROBOT_MODE_RUNNING = 7
+SAFETY_MODE_NORMAL = 1
+SAFETY_MODE_PROTECTIVE_STOP = 3
+RUNTIME_STOPPED = 1
+RUNTIME_PLAYING = 2
+#: actual_digital_output_bits / actual_digital_input_bits: 0-7 standard, 8-15
+#: configurable, 16-17 tool.
+TOOL_BIT_OFFSET = 16
+CONFIGURABLE_BIT_OFFSET = 8
+
+
+def trapezoid_duration_s(distance_m: float, speed_m_s: float, accel_m_s2: float) -> float:
+    """Duration of a trapezoidal (or triangular) profile over ``distance_m``."""
+    if distance_m <= 0.0:
+        return 0.0
+    if distance_m >= speed_m_s**2 / accel_m_s2:
+        return distance_m / speed_m_s + speed_m_s / accel_m_s2
+    return 2.0 * math.sqrt(distance_m / accel_m_s2)
+
+
+def _trapezoid_distance(t: float, distance_m: float, speed_m_s: float,
+                        accel_m_s2: float) -> float:
+    """Distance covered at time ``t`` of the profile :func:`trapezoid_duration_s` times."""
+    total = trapezoid_duration_s(distance_m, speed_m_s, accel_m_s2)
+    if t >= total:
+        return distance_m
+    if distance_m >= speed_m_s**2 / accel_m_s2:
+        ramp, peak = speed_m_s / accel_m_s2, speed_m_s
+    else:
+        ramp = total / 2.0
+        peak = accel_m_s2 * ramp
+    if t <= ramp:
+        return 0.5 * accel_m_s2 * t * t
+    if t <= total - ramp:
+        return 0.5 * peak * ramp + peak * (t - ramp)
+    left = total - t
+    return distance_m - 0.5 * accel_m_s2 * left * left
+
+
+@dataclass
+class LinearMove:
+    """
+    One ``movel``: the TCP position follows a trapezoidal speed profile along the segment,
+    the rotation vector is interpolated linearly with the same fraction (not SLERP: enough
+    for the small reorientations of a pick, and documented as such).
+
+    Attributes
+    ----------
+    start, target : (6,) UR poses.
+    speed_m_s, accel_m_s2 : the commanded tool speed and acceleration.
+    t0 : emulator time at the start, seconds.
+
+    """
+
+    start: list[float]
+    target: list[float]
+    speed_m_s: float
+    accel_m_s2: float
+    t0: float
+
+    @property
+    def distance_m(self) -> float:
+        """Length of the segment."""
+        return math.dist(self.start[:3], self.target[:3])
+
+    @property
+    def duration_s(self) -> float:
+        """How long the move takes (rotation-only moves take a fixed 0.1 s)."""
+        duration = trapezoid_duration_s(self.distance_m, max(self.speed_m_s, 1e-6),
+                                        max(self.accel_m_s2, 1e-6))
+        return duration if duration > 0 else 0.1
+
+    def fraction(self, t: float) -> float:
+        """Fraction of the path covered at emulator time ``t``, in [0, 1]."""
+        elapsed = t - self.t0
+        if elapsed >= self.duration_s:
+            return 1.0
+        if elapsed <= 0:
+            return 0.0
+        distance = self.distance_m
+        if distance <= 0:
+            return elapsed / self.duration_s
+        return _trapezoid_distance(elapsed, distance, max(self.speed_m_s, 1e-6),
+                                   max(self.accel_m_s2, 1e-6)) / distance
+
+    def pose(self, t: float) -> list[float]:
+        """The TCP pose at emulator time ``t``."""
+        s = self.fraction(t)
+        return [a + s * (b - a) for a, b in zip(self.start, self.target, strict=True)]
+
+    def done(self, t: float) -> bool:
+        """True once the TCP is at the target."""
+        return t - self.t0 >= self.duration_s
+
+
+@dataclass
+class VacuumModel:
+    """
+    The suction cup's vacuum sensor: a digital input bit that goes high ``delay_s`` after
+    the suction output is on with the TCP at or below ``contact_z_m`` (the top of the object),
+    and stays high while suction stays on (the object is held), also after the lift.
+
+    Attributes
+    ----------
+    suction_output_bit : bit of ``actual_digital_output_bits`` that drives the ejector (0-7
+        standard, 8-15 configurable, 16-17 tool).
+    vacuum_input_bit : bit of ``actual_digital_input_bits`` the sensor drives (same layout).
+    contact_z_m : the TCP must be at or below this height (base z) to seal.
+    delay_s : emulator seconds from suction on at contact to vacuum.
+    never : fault: vacuum is never reached.
+    lost_after_s : fault: vacuum is lost this many emulator seconds after it was reached
+        (the object falls); None: held while suction is on.
+
+    """
+
+    suction_output_bit: int = 0
+    vacuum_input_bit: int = 0
+    contact_z_m: float = 0.06
+    delay_s: float = 0.05
+    never: bool = False
+    lost_after_s: float | None = None
+
+
+@dataclass
+class ControllerState:
+    """
+    Everything the emulated controller reports or is told; times are emulator seconds.
+
+    Registers are the 48 int and 48 double input and output registers and the 128 bit
+    registers of the RTDE guide; the control script's handshake lives in them.
+    """
+
+    pose: list[float] = field(default_factory=lambda: [0.4, 0.0, 0.35, math.pi, 0.0, 0.0])
+    q: list[float] = field(default_factory=lambda: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    move: LinearMove | None = None
+    safety_status_bits: int = 1 << SAFETY_NORMAL_BIT
+    safety_mode: int = SAFETY_MODE_NORMAL
+    robot_mode: int = ROBOT_MODE_RUNNING
+    program_running: bool = False
+    digital_output_bits: int = 0
+    digital_input_bits: int = 0
+    analog_inputs: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    analog_outputs: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    speed_slider: float = 1.0
+    input_int: list[int] = field(default_factory=lambda: [0] * 48)
+    input_double: list[float] = field(default_factory=lambda: [0.0] * 48)
+    input_bits: list[bool] = field(default_factory=lambda: [False] * 128)
+    output_int: list[int] = field(default_factory=lambda: [0] * 48)
+    output_double: list[float] = field(default_factory=lambda: [0.0] * 48)
+    output_bits: list[bool] = field(default_factory=lambda: [False] * 128)
+    vacuum_since: float | None = None
+    contact_since: float | None = None
+
+    @property
+    def protective_stopped(self) -> bool:
+        """True while the protective stop bit is set."""
+        return bool(self.safety_status_bits >> SAFETY_PROTECTIVE_STOP_BIT & 1)
+
+    @property
+    def robot_status_bits(self) -> int:
+        """Power on, and program running while the control script runs."""
+        return (1 << STATUS_POWER_ON_BIT) | (int(self.program_running)
+                                             << STATUS_PROGRAM_RUNNING_BIT)
+
+    @property
+    def runtime_state(self) -> int:
+        """PLAYING while the control script runs, else STOPPED."""
+        return RUNTIME_PLAYING if self.program_running else RUNTIME_STOPPED
+
+    def output_bit(self, bit: int) -> bool:
+        """One bit of ``actual_digital_output_bits``."""
+        return bool(self.digital_output_bits >> bit & 1)
+
+    def set_output_bits(self, offset: int, mask: int, levels: int) -> None:
+        """Apply an 8-bit ``mask``/``levels`` pair at bit ``offset`` of the outputs."""
+        mask, levels = (mask & 0xFF) << offset, (levels & 0xFF) << offset
+        self.digital_output_bits = (self.digital_output_bits & ~mask) | (levels & mask)
+
+    def set_input_bit(self, bit: int, level: bool) -> None:
+        """Set one bit of ``actual_digital_input_bits``."""
+        if level:
+            self.digital_input_bits |= 1 << bit
+        else:
+            self.digital_input_bits &= ~(1 << bit)
+
+    def advance(self, t: float, vacuum: VacuumModel) -> None:
+        """Move the TCP along the current move and update the vacuum sensor, at time ``t``."""
+        if self.move is not None:
+            self.pose = self.move.pose(t)
+            if self.move.done(t):
+                self.move = None
+        suction = self.output_bit(vacuum.suction_output_bit)
+        at_contact = self.pose[2] <= vacuum.contact_z_m + 1e-9
+        if not suction:
+            self.contact_since = None
+            self.vacuum_since = None
+        elif self.vacuum_since is None:
+            if at_contact and self.contact_since is None:
+                self.contact_since = t
+            elif not at_contact:
+                self.contact_since = None
+            if (self.contact_since is not None and not vacuum.never
+                    and t - self.contact_since >= vacuum.delay_s):
+                self.vacuum_since = t
+        elif vacuum.lost_after_s is not None and t - self.vacuum_since >= vacuum.lost_after_s:
+            self.vacuum_since = None
+            self.contact_since = math.inf  # lost for good until suction is cycled
+        self.set_input_bit(vacuum.vacuum_input_bit, self.vacuum_since is not None)
+
+    def freeze(self, t: float) -> None:
+        """Stop the current move where the TCP is now (a stop with infinite deceleration)."""
+        if self.move is not None:
+            self.pose = self.move.pose(t)
+            self.move = None
