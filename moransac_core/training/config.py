@@ -504,7 +504,8 @@ def load_train_config(yaml_path: str | Path) -> TrainConfig:
     try:
         values = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        raise ConfigError(f'{path}: not valid YAML ({error})') from error
+        first = str(error).strip().splitlines()[0] if str(error).strip() else 'YAMLError'
+        raise ConfigError(f'{path}: not valid YAML ({first})') from error
     values = {} if values is None else values
     try:
         return TrainConfig.from_dict(values)
