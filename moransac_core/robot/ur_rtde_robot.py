@@ -58,6 +58,7 @@ log = logging.getLogger(__name__)
 
 _PROTECTIVE_STOP_BIT = 2
 RTDE_PORT = 30004
+_CONTROL_DISCONNECT_S = 1.0
 DASHBOARD_PORT = 29999
 # An RTDE 'V' (request protocol version) package asking for version 2: size 5, type 86, 2.
 _RTDE_VERSION_REQUEST = struct.pack('>HBH', 5, ord('V'), 2)
@@ -313,9 +314,13 @@ class UrRtdeRobot(Robot):
             interface = getattr(self, name)
             setattr(self, name, None)
             if interface is not None:
+                # RTDEControlInterface.disconnect joins its receive thread and then sleeps
+                # 0.5 s by design; a bound below that abandons a healthy interface, whose
+                # thread can later abort the process when the controller goes away.
+                extra = _CONTROL_DISCONNECT_S if name == '_control' else 0.0
                 try:
                     self._bounded(f'{name[1:]} disconnect', interface.disconnect,
-                                  timeout_s=self.config.io_timeout_s)
+                                  timeout_s=self.config.io_timeout_s + extra)
                 except Exception as error:
                     log.debug('%s disconnect: %s', name[1:], error)
         self._broken = False
