@@ -127,7 +127,8 @@ def numpy_to_image(array: np.ndarray, encoding: str, *, header: Header | None = 
                               f'{array.shape}')
     height, width = array.shape[:2]
     pixels = array.astype(dtype.newbyteorder('>' if bigendian else '<'), copy=False)
-    rows = np.ascontiguousarray(pixels).view(np.uint8).reshape(height, -1)
+    rows = np.ascontiguousarray(pixels).view(np.uint8).reshape(
+        height, width * channels * dtype.itemsize)  # explicit: -1 fails on 0 rows
     if step_padding:
         rows = np.concatenate([rows, np.zeros((height, step_padding), np.uint8)], axis=1)
     msg = Image(header=header or Header(), height=height, width=width, encoding=encoding,
