@@ -252,28 +252,36 @@ STARTUP_CASES = {
     'grasp_planner -p robot.backend:=nope': 'RobotConfig.backend must be one of',
     'grasp_planner -p target.min_cluster_points:=-5': 'GraspConfig.min_cluster_points',
     'grasp_planner -p safety.workspace_min_m:=[1.0]': 'workspace_min_m must be 3 finite',
+    'segmenter --params-file {wrong_type_yaml}': "expecting type 'INTEGER'",
 }
 STARTUP_CRASHES = [
     'segmenter -p method:=ransac -p '
     'qos_overrides./camera/camera/color/image_raw.subscription.reliability:=sometimes',
     'segmenter -p method:=ransac -p '
     'qos_overrides./camera/camera/color/image_raw.subscription.depth:=-3',
+    'segmenter --params-file {broken_yaml}',
 ]
 
 
 @pytest.fixture(scope='module')
 def startup_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[str, str]]:
+    folder = tmp_path_factory.mktemp('params')
+    files = {'wrong_type_yaml': folder / 'wrong_type.yaml', 'broken_yaml': folder / 'broken.yaml'}
+    files['wrong_type_yaml'].write_text(
+        'segmenter:\n  ros__parameters:\n    method: ransac\n    pipeline.num_points: abc\n')
+    files['broken_yaml'].write_text('segmenter: {ros__parameters: [\n')
     env = dict(os.environ, PYTHONPATH=f'{ROOT}{os.pathsep}{os.environ.get("PYTHONPATH", "")}',
                ROS_DOMAIN_ID=str(_domain(63)), RCUTILS_COLORIZED_OUTPUT='0')
     done = subprocess.run([sys.executable, '-c', _STARTUP], cwd=ROOT, env=env, text=True,
                           capture_output=True, timeout=300,
-                          input='\n'.join([*STARTUP_CASES, *STARTUP_CRASHES]))
+                          input='\n'.join(c.format(**files)
+                                           for c in [*STARTUP_CASES, *STARTUP_CRASHES]))
     logs: dict[str, tuple[str, str]] = {}
     for block in done.stderr.split('@@case ')[1:]:
         line, _, rest = block.partition('\n')
         body, _, status = rest.rpartition('@@status ')
         logs[line] = (status.strip(), body)
-    return logs
+    return {case: logs[case.format(**files)] for case in [*STARTUP_CASES, *STARTUP_CRASHES]}
 
 
 @pytest.mark.parametrize('case', STARTUP_CASES)
@@ -288,8 +296,10 @@ def test_bad_parameter_is_one_cannot_start_line(startup_logs: dict, case: str) -
 
 @pytest.mark.xfail(strict=True, reason='moransac_ros/runner.py STARTUP_ERRORS lacks '
                    'RuntimeError (rclpy RCLError, QoS override parsing) and '
-                   'InvalidQosOverridesError: a bad qos_overrides.* value escapes run_node')
+                   'InvalidQosOverridesError, and rclpy.init is outside its try: a bad '
+                   'qos_overrides.* value or an unparsable --params-file escapes run_node')
 @pytest.mark.parametrize('case', STARTUP_CRASHES)
-def test_bad_qos_override_is_one_cannot_start_line(startup_logs: dict, case: str) -> None:
+def test_bad_qos_override_or_params_file_is_one_cannot_start_line(startup_logs: dict,
+                                                                  case: str) -> None:
     status, log = startup_logs[case]
     assert status == '1' and 'cannot start: ' in log, (status, log)
