@@ -59,6 +59,7 @@ log = logging.getLogger(__name__)
 _PROTECTIVE_STOP_BIT = 2
 RTDE_PORT = 30004
 _CONTROL_DISCONNECT_S = 1.0
+_SETTLE_PERIODS = 10  # RTDE periods to wait for the receive stream to show why a move failed
 DASHBOARD_PORT = 29999
 # An RTDE 'V' (request protocol version) package asking for version 2: size 5, type 86, 2.
 _RTDE_VERSION_REQUEST = struct.pack('>HBH', 5, ord('V'), 2)
@@ -381,6 +382,14 @@ class UrRtdeRobot(Robot):
         done = self._call('moveL', control.moveL, [float(v) for v in target], float(speed_m_s),
                           float(accel_m_s2), False, timeout_s=bound)
         if done is False:
+            # The control interface saw the stop on its own stream; the receive interface's
+            # next package may not have arrived yet: give it a few periods before diagnosing.
+            deadline = time.monotonic() + _SETTLE_PERIODS / self.config.rtde_frequency_hz
+            while time.monotonic() < deadline:
+                error = self._diagnose('moveL', None)
+                if type(error) is not RobotError:
+                    raise error
+                time.sleep(1.0 / self.config.rtde_frequency_hz)
             raise self._diagnose('moveL', None)
 
     def suction(self, on: bool) -> None:
