@@ -303,3 +303,31 @@ def test_bad_qos_override_or_params_file_is_one_cannot_start_line(startup_logs: 
                                                                   case: str) -> None:
     status, log = startup_logs[case]
     assert status == '1' and 'cannot start: ' in log, (status, log)
+
+
+def test_cloud_layouts_that_numpy_refuses_are_conversion_errors() -> None:
+    from moransac_ros.conversions import ConversionError, pointcloud2_to_array
+
+    def cloud(fields: list[PointField], point_step: int, width: int = 5, height: int = 1):
+        msg = array_to_pointcloud2(np.zeros(1, [('x', '<f4')]))
+        msg.fields, msg.point_step, msg.width, msg.height = fields, point_step, width, height
+        msg.row_step = point_step * width
+        msg.data = bytes(point_step * width * height)
+        return msg
+
+    f32 = PointField.FLOAT32
+    cases = {
+        'a point field has an empty name': cloud([PointField(name='', datatype=f32)], 4),
+        "point field 'x' appears twice": cloud(
+            [PointField(name='x', datatype=f32), PointField(name='x', offset=4, datatype=f32)],
+            8),
+        'does not fit point_step 8': cloud(
+            [PointField(name='x', datatype=f32, count=2**32 - 1)], 8),
+        'does not fit point_step 4': cloud([PointField(name='x', offset=2, datatype=f32)], 4),
+        'has point_step 0': cloud([], 0),
+    }
+    for match, msg in cases.items():
+        with pytest.raises(ConversionError, match=match):
+            pointcloud2_to_array(msg)
+    assert pointcloud2_to_array(cloud([PointField(name='x', datatype=f32)], 4,
+                                      height=0)).shape == (0,)

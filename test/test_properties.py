@@ -17,6 +17,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -328,6 +329,7 @@ def test_arbitrary_arrays_give_a_frame_or_frame_error(arrays, replace, drop) -> 
             assert value is None or (value.dtype == np.int32 and value.shape == depth.shape)
 
 
+@pytest.mark.filterwarnings('ignore:Duplicate name')
 @settings(FAST, max_examples=80)
 @given(valid_arrays(), st.booleans(), st.data())
 def test_damaged_frame_files_give_a_frame_or_frame_error(arrays, compress: bool,
