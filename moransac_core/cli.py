@@ -151,6 +151,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MoransacError as exc:
         print(f'moransac {args.command}: {exc}', file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. --out naming an existing file, a full disk
+        print(f'moransac {args.command}: {exc}', file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f'moransac {args.command}: interrupted', file=sys.stderr)
         return 130

@@ -47,6 +47,7 @@ class Snapshot:
     malformed: int
     unpaired: int
     pending_images: int
+    failed: int
     window_s: float
     window_paired: int
     window_segmented: int
@@ -71,7 +72,7 @@ class PipelineStats:
             self._latencies.append(seconds)
 
     def snapshot(self, paired: int, segmented: int, dropped: int, malformed: int,
-                 unpaired: int, pending_images: int) -> Snapshot:
+                 unpaired: int, pending_images: int, failed: int = 0) -> Snapshot:
         """The figures now; the window restarts."""
         with self._lock:
             latencies = sorted(self._latencies)
@@ -80,17 +81,21 @@ class PipelineStats:
             window_s, self._window_start = now - self._window_start, now
             last, self._last = self._last, (paired, segmented, dropped)
         median = latencies[len(latencies) // 2] * 1e3 if latencies else 0.0
-        return Snapshot(paired, segmented, dropped, malformed, unpaired, pending_images,
+        return Snapshot(paired, segmented, dropped, malformed, unpaired, pending_images, failed,
                         window_s, paired - last[0], segmented - last[1], dropped - last[2],
                         median, latencies[-1] * 1e3 if latencies else 0.0, rss_mb())
 
 
 def diagnostic_array(snapshot: Snapshot, header: Header, name: str = 'moransac: segmenter',
                      hardware_id: str = 'segmenter') -> DiagnosticArray:
-    """One status: OK, or WARN when nearly every frame of the window was dropped."""
+    """One status: ERROR once a frame failed inside segmentation (a bug), WARN when nearly
+    every frame of the window was dropped, else OK."""
     s = snapshot
     drop_share = s.window_dropped / s.window_paired if s.window_paired else 0.0
-    if s.window_paired and drop_share > DROP_WARN_FRACTION:
+    if s.failed:
+        level, message = DiagnosticStatus.ERROR, (
+            f'{s.failed} frames failed inside segmentation (see the node log)')
+    elif s.window_paired and drop_share > DROP_WARN_FRACTION:
         level, message = DiagnosticStatus.WARN, (
             f'dropping {drop_share:.0%} of frames: the camera outpaces segmentation')
     else:
@@ -100,6 +105,7 @@ def diagnostic_array(snapshot: Snapshot, header: Header, name: str = 'moransac: 
     values = {
         'frames_paired': s.paired, 'frames_segmented': s.segmented,
         'frames_dropped': s.dropped, 'frames_malformed': s.malformed,
+        'frames_failed': s.failed,
         'images_unpaired': s.unpaired, 'images_pending': s.pending_images,
         'window_s': round(s.window_s, 3), 'window_paired': s.window_paired,
         'window_segmented': s.window_segmented, 'window_dropped': s.window_dropped,

@@ -9,13 +9,14 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import rclpy
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
 from rclpy.node import Node
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.signals import SignalHandlerOptions
 
 from moransac_core.errors import MoransacError
@@ -26,8 +27,15 @@ N = TypeVar('N', bound=Node)
 
 SPIN_PERIOD_S = 0.1
 
-STARTUP_ERRORS = (MoransacError, ParameterException, ValueError)
-"""Errors of a node's constructor that mean "cannot start": one log line, exit status 1."""
+STARTUP_ERRORS = (MoransacError, ParameterException, ValueError, RuntimeError,
+                  InvalidQosOverridesError, NameValidationException)
+"""Errors of a node's constructor that mean "cannot start": one log line, exit status 1
+(RuntimeError: rcl's own failures, e.g. a QoS override it rejects)."""
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
 
 
 _stop = threading.Event()
@@ -68,14 +76,18 @@ def run_node(name: str, make: Callable[[], N], work: Callable[[N], int] = spin,
     # Ctrl-C and SIGTERM stop spin() at its next turn, or raise KeyboardInterrupt in the main
     # thread outside it (not rclpy's handler, which shuts the context down first), so
     # close() still logs through a live context.
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:  # bad --ros-args (an unparsable --params-file, a bad remap) fail here
+        rclpy.init(args=argv if argv is not None else sys.argv,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except STARTUP_ERRORS as exc:
+        print(f'[{name}] cannot start: {_first_line(exc)}', file=sys.stderr)
+        return 1
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
     try:
         node = make()
     except STARTUP_ERRORS as exc:
-        rclpy.logging.get_logger(name).error(f'cannot start: {exc}')
+        rclpy.logging.get_logger(name).error(f'cannot start: {_first_line(exc)}')
         rclpy.try_shutdown()
         return 1
     status = 0

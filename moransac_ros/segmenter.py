@@ -17,6 +17,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import traceback
 from typing import Any
 
 import numpy as np
@@ -126,7 +127,7 @@ class SegmenterNode(Node):
         self._stats = PipelineStats()
         self._info: CameraInfo | None = None
         self._info_seen = threading.Event()
-        self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0}
+        self._counts = {'paired': 0, 'segmented': 0, 'malformed': 0, 'failed': 0}
         self._busy_s = 0.0
         self.create_subscription(Image, topics.color, self._on_color, qos,
                                  qos_overriding_options=overrides)
@@ -212,14 +213,21 @@ class SegmenterNode(Node):
                                       throttle_duration_sec=LOG_PERIOD_S)
             return
         start = time.perf_counter()
-        result = segment_frame(frame, self._segmenter, self._pipeline)
-        valid = np.flatnonzero(frame.depth_m.reshape(-1) > 0)
-        xyz = backproject(frame.depth_m, frame.K, valid)
-        labels = result.labels.reshape(-1)[valid]
-        header = color.header
-        self._clusters.publish(labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid], labels,
-                                              header))
-        self._planes.publish(plane_markers(summarize_clusters(xyz, labels), header))
+        try:
+            result = segment_frame(frame, self._segmenter, self._pipeline)
+            valid = np.flatnonzero(frame.depth_m.reshape(-1) > 0)
+            xyz = backproject(frame.depth_m, frame.K, valid)
+            labels = result.labels.reshape(-1)[valid]
+            header = color.header
+            self._clusters.publish(labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid],
+                                                  labels, header))
+            self._planes.publish(plane_markers(summarize_clusters(xyz, labels), header))
+        except Exception as exc:  # the worker must outlive any one frame
+            self._counts['failed'] += 1
+            self.get_logger().error(
+                f'frame {stamp.sec}.{stamp.nanosec:09d} failed: {type(exc).__name__}: {exc}\n'
+                f'{traceback.format_exc()}', throttle_duration_sec=LOG_PERIOD_S)
+            return
         seconds = time.perf_counter() - start
         self._stats.latency(time.monotonic() - arrived_s)
         self._counts['segmented'] += 1
@@ -231,7 +239,7 @@ class SegmenterNode(Node):
         c = self._counts
         snapshot = self._stats.snapshot(c['paired'], c['segmented'], self._slot.dropped,
                                         c['malformed'], self._pairer.unpaired,
-                                        self._pairer.pending)
+                                        self._pairer.pending, c['failed'])
         header = Header(stamp=self.get_clock().now().to_msg())
         self._diagnostics.publish(diagnostic_array(snapshot, header))
 
@@ -241,6 +249,7 @@ class SegmenterNode(Node):
         mean_ms = self._busy_s / c['segmented'] * 1e3 if c['segmented'] else 0.0
         return (f'{c["paired"]} frames paired, {c["segmented"]} segmented, '
                 f'{self._slot.dropped} stale dropped, {c["malformed"]} malformed skipped, '
+                f'{c["failed"]} failed, '
                 f'{self._pairer.unpaired} images unpaired; {mean_ms:.0f} ms per frame')
 
     def close(self) -> None:

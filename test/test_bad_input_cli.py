@@ -138,9 +138,6 @@ def test_serve_answers_every_bad_line_and_goes_on(files: dict) -> None:
     assert not any(r.startswith('internal error') for r in reasons[:7]), reasons
 
 
-@pytest.mark.xfail(strict=True, raises=FileExistsError,
-                   reason='moransac_core/cli.py main catches MoransacError only: an --out that '
-                   'is a file raises FileExistsError from mkdir')
 @pytest.mark.parametrize('command', [
     ['segment', '{good}', '--method', 'ops', '--num-points', '4000', '--quiet', '--out'],
     ['synth', '--n', '1', '--out'],

@@ -371,8 +371,6 @@ def _bare_npy(path: Path) -> None:
         np.save(handle, np.zeros(3))
 
 
-@pytest.mark.xfail(strict=True, reason='moransac_core/grasp/candidates.py GraspCandidates.load '
-                   'lets zipfile.BadZipFile and a bare .npy (no context manager) escape')
 @pytest.mark.parametrize('damage', [_truncated, _bare_npy])
 def test_candidate_file_truncated_or_bare(tmp_path: Path, damage) -> None:
     from moransac_core.grasp import CandidateFileError, GraspCandidates

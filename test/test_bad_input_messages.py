@@ -204,9 +204,6 @@ def test_grasp_planner_survives_every_bad_cloud(planner) -> None:
     assert planner._latest is not None and planner._latest[0].best is not None
 
 
-@pytest.mark.xfail(strict=True, raises=MemoryError,
-                   reason='moransac_core/grasp/clusters.py summarize_clusters bincounts label '
-                   'values: a label of 2**32-1 allocates 32 GiB')
 def test_grasp_planner_survives_a_huge_label(planner) -> None:
     points = _cloud_points()
     points['label'][points['label'] == 2] = 2**32 - 1
@@ -294,10 +291,6 @@ def test_bad_parameter_is_one_cannot_start_line(startup_logs: dict, case: str) -
     assert 'Traceback' not in log
 
 
-@pytest.mark.xfail(strict=True, reason='moransac_ros/runner.py STARTUP_ERRORS lacks '
-                   'RuntimeError (rclpy RCLError, QoS override parsing) and '
-                   'InvalidQosOverridesError, and rclpy.init is outside its try: a bad '
-                   'qos_overrides.* value or an unparsable --params-file escapes run_node')
 @pytest.mark.parametrize('case', STARTUP_CRASHES)
 def test_bad_qos_override_or_params_file_is_one_cannot_start_line(startup_logs: dict,
                                                                   case: str) -> None:

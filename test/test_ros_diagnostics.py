@@ -46,3 +46,6 @@ def test_warn_only_when_nearly_every_frame_is_dropped() -> None:
     assert idle.status[0].level == idle.status[0].OK
     assert idle.status[0].message == 'waiting for frames'
     assert rss_mb() > 10  # this Python process
+    failed = diagnostic_array(PipelineStats().snapshot(5, 4, 0, 0, 0, 0, failed=1), Header())
+    assert failed.status[0].level == failed.status[0].ERROR
+    assert _values(failed)['frames_failed'] == 1

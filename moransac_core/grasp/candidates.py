@@ -7,6 +7,8 @@ cup's axis, the tool's z axis), with the cluster it lies on and a score (higher 
 
 from __future__ import annotations
 
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,10 +117,15 @@ class GraspCandidates:
     def load(cls, path: str | Path) -> GraspCandidates:
         """Read a file written by :meth:`save`; CandidateFileError names what is wrong."""
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+                raise CandidateFileError(f'{path}: not a grasp candidate file (one array, '
+                                         'not an .npz archive)')
+            with data:
                 arrays = {name: np.asarray(data[name]) for name in
                           ('score', 'point', 'approach', 'cluster')}
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
+                zlib.error) as exc:
             raise CandidateFileError(f'{path}: not a grasp candidate file ({exc})') from exc
         try:
             candidates = cls(arrays['score'].astype(np.float64),

@@ -69,10 +69,11 @@ def summarize_clusters(xyz: np.ndarray, labels: np.ndarray, min_points: int = 3)
         raise ValueError(f'need xyz (N, 3) and labels (N,), got {xyz.shape} and {labels.shape}')
     keep = (labels > 0) & np.isfinite(xyz).all(axis=1)
     xyz, labels = xyz[keep], labels[keep]
-    size = int(labels.max(initial=0)) + 1
+    # Moments per distinct label through its index: labels may be any size (2**32 - 1).
+    values, labels = np.unique(labels, return_inverse=True)
+    size = len(values)
     counts = np.bincount(labels, minlength=size)
     used = np.flatnonzero(counts >= max(min_points, 3))
-    used = used[used > 0]
     n = counts[used].astype(np.float64)
     sums = np.stack([np.bincount(labels, xyz[:, i], size)[used] for i in range(3)], axis=1)
     centroids = sums / n[:, None] if len(used) else np.zeros((0, 3))
@@ -91,7 +92,7 @@ def summarize_clusters(xyz: np.ndarray, labels: np.ndarray, min_points: int = 3)
     rotations = np.stack([major, minor, normals], axis=2)
     spread = np.clip(eigenvalues, 0.0, None)
     return ClusterSet(
-        labels=used.astype(np.int64), counts=counts[used].astype(np.int64),
+        labels=values[used].astype(np.int64), counts=counts[used].astype(np.int64),
         centroids=centroids, rotations=rotations,
         extents=np.sqrt(12.0 * spread[:, [2, 1]]), rms=np.sqrt(spread[:, 0]))
 

@@ -28,6 +28,7 @@ _MIN_CELL_M = 0.0005
 _MAX_CELL_M = 0.01
 _SPACING_SAMPLE = 4000
 _RIM_SECTORS = 12
+_MAX_CELLS = 4_000_000
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,9 @@ def edge_clearance(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     # cells on the grid and few (then filled as speckle) among scattered points.
     cell = float(np.clip(1.5 * np.median(distance[:, -1]), _MIN_CELL_M, _MAX_CELL_M))
     low = uv.min(axis=0)
+    extent = uv.max(axis=0) - low
+    if np.prod(extent / cell + 1) > _MAX_CELLS:  # absurd coordinates: a coarser raster
+        cell = float(np.sqrt(np.prod(extent + cell) / _MAX_CELLS))
     index = np.floor((uv - low) / cell).astype(np.int64)
     shape = tuple(index.max(axis=0) + 1)
     occupied = np.zeros(shape, bool)
