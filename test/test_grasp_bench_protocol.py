@@ -29,7 +29,14 @@ from moransac_core.grasp_bench.protocol import (
     run_benchmark,
     run_round,
 )
-from moransac_core.grasp_bench.report import cell, markdown, plot_rates, table_ii, table_iii
+from moransac_core.grasp_bench.report import (
+    cell,
+    markdown,
+    plot_rates,
+    report_from_json,
+    table_ii,
+    table_iii,
+)
 from moransac_core.grasp_bench.report import write_json as write_report
 from moransac_core.grasp_bench.scenes import BenchSceneConfig, scene_from_objects
 from moransac_core.synthetic import SyntheticConfig
@@ -203,6 +210,9 @@ def test_json_and_plot(tiny_report, tmp_path):
     first = data['rows'][0]
     assert first['counts'] == tiny_report.rows[0].counts()
     assert len(first['rounds'][0]['attempts']) == len(tiny_report.rows[0].rounds[0].attempts)
+    again = report_from_json(data)
+    assert markdown(again) == markdown(tiny_report)
+    assert _without_seconds(again.to_json()) == _without_seconds(tiny_report.to_json())
     png = plot_rates(tiny_report, tmp_path / 'plot.png')
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 

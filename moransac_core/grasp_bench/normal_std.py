@@ -11,9 +11,10 @@ What the released baseline (graspnet/suctionnet-baseline, ``normal_std/policy.py
    that box stays a candidate, because the baseline does not know the table.
 2. Per-pixel normals of the back-projected cloud by PCA over 224 nearest neighbours (Open3D),
    oriented towards the camera. Here: PCA over the 15 x 15 pixel window (225 points) of the
-   organised cloud, from box-filtered moments: the same neighbourhood size, 0.2 s instead of
-   14 s per 640 x 480 frame on this machine; it mixes surfaces across depth edges a little
-   more than a 3-D neighbourhood does, which only raises the spread there.
+   organised cloud, from box-filtered moments: the same neighbourhood size, about 1 s for the
+   whole pick of a 640 x 480 frame here where Open3D's 224-neighbour normals alone take 14 s;
+   it mixes surfaces across depth edges a little more than a 3-D neighbourhood does, which
+   only raises the spread there.
 3. The score: the per-channel standard deviation of the normal map in a 25 x 25 window
    (reflecting borders), averaged over the three channels; ``1 - std / max(std)``, 0
    outside the region.

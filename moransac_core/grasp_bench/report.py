@@ -14,10 +14,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from moransac_core.grasp_bench.protocol import GROUPS, BenchReport, RowResult
+from moransac_core.grasp_bench.protocol import (
+    GROUPS,
+    Attempt,
+    BenchReport,
+    ProtocolConfig,
+    RoundOutcome,
+    RowResult,
+)
 
-__all__ = ['cell', 'markdown', 'plot_rates', 'reasons_table', 'table_ii', 'table_iii',
-           'write_json']
+__all__ = ['cell', 'markdown', 'plot_rates', 'reasons_table', 'report_from_json', 'table_ii',
+           'table_iii', 'write_json']
 
 TABLE_III_METHODS = ('suctionnet-normal-std', 'mo-ransac')
 """The rows of the Table III analogue, in the paper's order."""
@@ -98,6 +105,49 @@ def write_json(report: BenchReport, path: Path) -> Path:
     return path
 
 
+def report_from_json(data: dict) -> BenchReport:
+    """
+    Rebuild a report from :func:`write_json`'s data, for the tables and the plot.
+
+    The settings come back as far as the JSON holds them (rounds, seed, object counts, the
+    cup, the image size, the removal rules; not the intrinsics); the rows and every attempt
+    come back whole.
+    """
+    from moransac_core.grasp_bench.cup import CupConfig
+    from moransac_core.grasp_bench.scenes import BenchSceneConfig
+    from moransac_core.synthetic import SyntheticConfig
+
+    settings = data['settings']
+    width, height = settings['image']
+    synthetic = SyntheticConfig(kind='mixed', wall_probability=0.0, image_width_px=width,
+                                image_height_px=height, cx_px=width / 2, cy_px=height / 2,
+                                sensor_noise=settings['sensor_noise'])
+    config = ProtocolConfig(
+        rounds=settings['rounds'], seed=settings['seed'],
+        scene=BenchSceneConfig(n_boxes=settings['boxes'], n_cylinders=settings['cylinders']),
+        synthetic=synthetic, cup=CupConfig(**settings['cup']),
+        failures_before_hand_removal=settings['failures_before_hand_removal'],
+        empty_picks_before_hand_removal=settings['empty_picks_before_hand_removal'])
+    rows = []
+    for row in data['rows']:
+        rounds = []
+        for r in row['rounds']:
+            attempts = [Attempt(**{**a, 'removed_by_hand': tuple(a['removed_by_hand']),
+                                   'angle_deg': _nan(a['angle_deg']),
+                                   'deviation_m': _nan(a['deviation_m'])})
+                        for a in r['attempts']]
+            rounds.append(RoundOutcome(r['round'], {int(k): v for k, v in r['objects'].items()},
+                                       list(r['cleared']), list(r['by_hand']), attempts,
+                                       bool(r['capped'])))
+        rows.append(RowResult(row['method'], row['strategy'], rounds))
+    return BenchReport(config, rows, float(data.get('seconds', 0.0)),
+                       float(data.get('render_seconds', 0.0)))
+
+
+def _nan(value: float | None) -> float:
+    return float('nan') if value is None else float(value)
+
+
 def plot_rates(report: BenchReport, path: Path) -> Path:
     """Bar chart of overall success and clearance per row; returns the PNG's path."""
     import matplotlib
@@ -125,7 +175,7 @@ def plot_rates(report: BenchReport, path: Path) -> Path:
     s = report.settings()
     ax.set_title(f'Simulated suction grasping, {s["rounds"]} rounds of {s["boxes"]} boxes + '
                  f'{s["cylinders"]} cans', fontsize=10)
-    ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.45), ncol=2, frameon=False)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.0, 1.0), frameon=False)
     ax.grid(axis='y', alpha=0.3)
     fig.tight_layout()
     path = Path(path)
