@@ -101,6 +101,35 @@ def proxy_table(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
     return rows
 
 
+def grasp_times(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
+                pipeline: PipelineConfig, repeats: int = 3) -> list[dict[str, float | str]]:
+    """
+    Suction target selection on each method's labels: median ms per frame for each strategy
+    (segmentation not counted) and the share of frames with a target.
+    """
+    from moransac_core.grasp import STRATEGIES, GraspConfig, select_grasp_in_frame
+
+    rows = []
+    for name, segmenter in segmenters.items():
+        labelled = [(frame, segment_frame(frame, segmenter, pipeline).labels)
+                    for frame in frames]
+        for strategy in STRATEGIES:
+            config = GraspConfig(strategy=strategy)
+            seconds, found = [], 0
+            for frame, labels in labelled:
+                times = []
+                for _ in range(repeats):
+                    start = time.perf_counter()
+                    best = select_grasp_in_frame(frame, labels, config).best
+                    times.append(time.perf_counter() - start)
+                seconds.append(min(times))
+                found += best is not None
+            rows.append({'method': name, 'strategy': strategy,
+                         'ms': _median_ms(seconds), 'ms_max': max(seconds) * 1e3,
+                         'with_target': found / len(labelled)})
+    return rows
+
+
 def _cell(value: object) -> str:
     if not isinstance(value, float):
         return str(value)

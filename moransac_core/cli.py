@@ -82,9 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser('bench', help='benchmarks: stage times, merge scaling, real-frame '
                            'quality (docs/BENCHMARKS.md)')
-    bench.add_argument('what', choices=('stages', 'merge', 'lab'),
+    bench.add_argument('what', choices=('stages', 'merge', 'lab', 'grasp'),
                        help='stages: median ms per stage; merge: merge time at --sizes points '
-                       '(first --methods entry); lab: label-free quality on --frames')
+                       '(first --methods entry); lab: label-free quality on --frames; grasp: '
+                       'suction target selection time per strategy')
     bench.add_argument('--methods', type=_split_list, default=['mo-ransac'],
                        help='comma-separated method names')
     bench.add_argument('--frames', type=Path, default=None,

@@ -227,6 +227,9 @@ def bench(args: argparse.Namespace) -> int:
             raise ConfigError(f'--sizes must be integers, got {args.sizes}') from error
         rows = benchmarks.merge_scaling(frames[0], sizes, lambda: make(args.methods[0]),
                                         args.repeats)
+    elif args.what == 'grasp':
+        rows = benchmarks.grasp_times(frames, {name: make(name) for name in args.methods},
+                                      config, args.repeats)
     else:
         rows = benchmarks.proxy_table(frames, {name: make(name) for name in args.methods},
                                       config)

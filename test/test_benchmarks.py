@@ -73,3 +73,16 @@ def test_markdown_has_every_rows_keys_and_the_total_last() -> None:
     header, _, first, second = table.splitlines()
     assert header == '| method | cloud | merge | total |'
     assert first == '| a | 1.000 | - | 3.000 |' and second == '| b | 2.000 | 0.500 | 2.500 |'
+
+
+def test_bench_grasp_times_each_strategy(tmp_path: Path, capsys) -> None:
+    frames = tmp_path / 'frames'
+    save_frame(frames / 'a.npz', analytic_frame())
+    out = tmp_path / 'grasp.json'
+    assert main(['bench', 'grasp', '--frames', str(frames), '--methods', 'fps-postprocess',
+                 '--num-points', '4000', '--repeats', '1', '--json', str(out)]) == 0
+    rows = json.loads(out.read_text())['rows']
+    assert [(r['method'], r['strategy']) for r in rows] == [
+        ('fps-postprocess', 'highest_centroid'), ('fps-postprocess', 'seal_aware')]
+    assert all(r['with_target'] == 1.0 and 0 < r['ms'] <= r['ms_max'] for r in rows)
+    assert '| seal_aware |' in capsys.readouterr().out
