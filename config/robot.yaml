@@ -27,6 +27,8 @@ grasp_planner:
       vacuum_active_high: true      # analog: vacuum when the reading >= threshold
       vacuum_threshold: 5.0         # analog only, V or mA
       stop_accel_m_s2: 4.0
+      isolate_driver: true          # ur_rtde in a worker process: a stalled or crashing driver
+                                    # cannot freeze or kill the node
     safety:                         # base frame
       workspace_min_m: [0.25, -0.4, 0.0]
       workspace_max_m: [0.65, 0.4, 0.4]

@@ -46,6 +46,7 @@ from moransac_core.robot.pick import (
     execute_pick,
     plan_pick,
 )
+from moransac_core.robot.process_robot import ProcessRobot
 from moransac_core.robot.safety import check_motion, check_pose, check_waypoints
 from moransac_core.robot.sim import SimClock, SimFaults, SimRobot
 from moransac_core.robot.ur_rtde_robot import UrRtdeRobot
@@ -58,6 +59,7 @@ __all__ = [
     'PickController',
     'PickOutcome',
     'PickPlan',
+    'ProcessRobot',
     'ProtectiveStopError',
     'Robot',
     'RobotConfig',

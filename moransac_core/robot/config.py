@@ -111,6 +111,10 @@ class RobotConfig:
         ``>= vacuum_threshold`` when true, ``<=`` when false.
     vacuum_threshold : analog threshold, in the input's unit (V or mA).
     stop_accel_m_s2 : deceleration of ``stopL``.
+    isolate_driver : run ur_rtde in a worker process
+        (:class:`~moransac_core.robot.process_robot.ProcessRobot`), so that a controller that
+        stalls it, or a crash inside it, ends that process with an error instead of freezing
+        or killing this one. False runs it in this process (for debugging).
 
     """
 
@@ -133,13 +137,14 @@ class RobotConfig:
     vacuum_active_high: bool = True
     vacuum_threshold: float = 5.0
     stop_accel_m_s2: float = 4.0
+    isolate_driver: bool = True
 
     def __post_init__(self) -> None:
         _choice(self, 'backend', BACKENDS)
         if not (isinstance(self.ip, str) and self.ip.strip()):
             fail(self, 'ip', 'a non-empty host name or address')
         for name in ('dry_run', 'use_external_control_urcap', 'suction_active_high',
-                     'vacuum_active_high'):
+                     'vacuum_active_high', 'isolate_driver'):
             _flag(self, name)
         for name in ('connect_timeout_s', 'io_timeout_s', 'move_timeout_margin_s'):
             _positive(self, name, 600.0)
