@@ -47,6 +47,8 @@ from moransac_core.robot import (
     RobotError,
     RobotSetup,
     SafetyConfig,
+    SafetyError,
+    VacuumError,
     make_robot,
 )
 from moransac_core.robot.clearing import Attempt, ClearConfig, TableClearer
@@ -125,6 +127,8 @@ class GraspPlannerNode(Node):
         self._rest_since_ns: int | None = None  # clouds stamped before this saw the arm move
         self._rest_pose: np.ndarray | None = None
         self._counts = {'picks': 0, 'failures': 0}
+        self._arm_fault: str | None = None  # a pick's arm fault: reconnect before the next
+        self._release_pending = False  # the pick could not switch suction off: on reconnect
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
         self._state = self.create_publisher(String, STATE_TOPIC, output_qos(depth=10))
@@ -139,11 +143,23 @@ class GraspPlannerNode(Node):
     # -- robot -------------------------------------------------------------------------
 
     def _connect(self) -> bool:
-        """Connect (bounded by ``robot.connect_timeout_s``); log and carry on on failure."""
+        """
+        Connect (bounded by ``robot.connect_timeout_s``), afresh after an arm fault (a cleared
+        protective stop leaves the control script stopped); log and carry on on failure.
+        """
+        if self._arm_fault is not None:
+            self.get_logger().warning(f'reconnecting after: {self._arm_fault}')
+            self._arm_fault = None
+            self._robot.close()
         if self._robot.is_connected:
             return True
         try:
             self._robot.connect()
+            if self._release_pending:
+                self._robot.suction(False)
+                self._release_pending = False
+                self.get_logger().warning('suction switched off after reconnecting (the '
+                                          'failed pick could not)')
             self._rest_pose = self._robot.tcp_pose()
         except RobotError as exc:
             self.get_logger().error(f'robot not connected: {exc}')
@@ -200,9 +216,13 @@ class GraspPlannerNode(Node):
 
     def _after_attempt(self, attempt: Attempt) -> None:
         self._counts['picks' if attempt.ok else 'failures'] += 1
-        if not attempt.outcome.dry_run:
-            self._arm_rested()
         outcome = attempt.outcome
+        if isinstance(outcome.error, RobotError) and not isinstance(
+                outcome.error, VacuumError | SafetyError):
+            self._arm_fault = outcome.reason
+            self._release_pending = not outcome.released
+        if not outcome.dry_run:
+            self._arm_rested()
         result = 'dry run, planned' if outcome.dry_run else 'picked' if outcome.ok else \
             outcome.reason
         where = np.round(attempt.target_base, 3).tolist()

@@ -124,7 +124,7 @@ def _serve(conn: Connection, config: RobotConfig, safety: SafetyConfig,
             conn.send(message)
 
     root = logging.getLogger()
-    root.addHandler(_PipeHandler(send, log_level))
+    root.handlers[:] = [_PipeHandler(send, log_level)]  # the parent logs them, once
     root.setLevel(log_level)
     try:
         if driver is None:

@@ -1,0 +1,119 @@
+"""
+The grasp_planner node against the UR emulator, through the real ur_rtde in its worker process:
+a good ``~/pick``; then a dropped connection, a silent controller and a protective stop, each
+halfway up the lift with the object held. Each faulty ``~/pick`` must answer ``success: false``
+with the reason in bounded time, the node must stay alive, and once the fault is cleared (as a
+person would: the controller answers again, the stop is unlocked, the arm is back at the
+observe pose) the next ``~/pick`` reconnects and succeeds. SIGINT ends the node with status 0.
+
+The node runs as its installed executable (``make install`` after changing code). The table in
+docs/UR_EMULATOR.md is this test's output (``pytest -s``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from std_msgs.msg import String
+from test_ros_grasp_services import Cell
+
+from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
+from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+from moransac_ros.harness import NodeProcess, Probe
+
+OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]  # config/robot.yaml, the emulator's start pose
+PARAMS = {
+    'robot.backend': 'ur_rtde', 'robot.ip': '127.0.0.1', 'dry_run': False,
+    'hand_eye.calibrated': True,
+    'robot.connect_timeout_s': 0.6, 'robot.connect_retries': 1, 'robot.retry_delay_s': 0.1,
+    'robot.io_timeout_s': 0.5, 'robot.move_timeout_margin_s': 1.5,
+    'pick.move_speed_m_s': 0.25, 'pick.approach_speed_m_s': 0.1, 'pick.lift_speed_m_s': 0.2,
+    'pick.accel_m_s2': 1.2, 'pick.vacuum_timeout_s': 0.6, 'pick.release_s': 0.05,
+    'pick.release_retries': 1, 'clear.fresh_cloud_timeout_s': 5.0,
+}
+# The box of test_ros_grasp_services: its top at base (0.40, 0.075, 0.05); contact at z 0.045.
+TARGET = '[0.4, 0.075, 0.05]'
+TIME_SCALE = 8.0
+
+
+def _domain_id() -> int:
+    return 10 + (os.getpid() * 11 + 7) % 90
+
+
+@pytest.fixture
+def emulator() -> Iterator[EmulatorProcess]:
+    if importlib.util.find_spec('rtde_control') is None:
+        pytest.skip('ur_rtde is not installed')
+    with port_lock(60.0) as locked:
+        if not locked:
+            pytest.skip('another UR emulator held the port lock for 60 s')
+        config = EmulatorConfig(time_scale=TIME_SCALE, vacuum=VacuumModel(contact_z_m=0.05))
+        process = EmulatorProcess(config)
+        try:
+            process.start()
+        except EmulatorPortError as error:
+            pytest.skip(f'a UR port is taken: {error}')
+        try:
+            yield process
+        finally:
+            process.stop()
+
+
+def _pick(cell: Cell) -> tuple[bool, str, float]:
+    start = time.monotonic()
+    answer = cell.call('pick', timeout_s=40.0)
+    return answer.success, answer.message, round(time.monotonic() - start, 2)
+
+
+def test_node_survives_controller_faults_and_recovers(emulator: EmulatorProcess,
+                                                     tmp_path: Path) -> None:
+    domain = _domain_id()
+    rows = []
+    with Probe({'/moransac/grasp_state': String}, domain) as probe, \
+            NodeProcess('grasp_planner', domain, params=PARAMS, log_dir=tmp_path) as node:
+        cell = Cell(probe, 'grasp_planner')
+        ok, message, wall_s = _pick(cell)
+        assert ok and message.startswith(f'picked cluster 2 at {TARGET}'), (message, node.log)
+        rows.append(('none', message, wall_s, None))
+        faults = {
+            # fault: (what the answer must say, its bound in wall seconds, how it is cleared)
+            'drop': ('the connection to 127.0.0.1 was lost', 8.0, []),
+            'silent': ('SUCTION MAY STILL BE ON', 20.0, [('resume',)]),
+            'protective_stop': ('the robot is in a protective stop', 6.0,
+                                [('set_protective_stop', False)]),
+        }
+        for fault, (reason, bound_s, clear) in faults.items():
+            emulator.call('fault_on_move', 3, 0.5, fault)  # the lift, the object held
+            ok, message, wall_s = _pick(cell)
+            assert not ok and f'pick of cluster 2 at {TARGET} failed' in message, message
+            assert reason in message, (fault, message)
+            assert wall_s < bound_s, (fault, wall_s, message)
+            assert node.alive(), node.log
+            suction_on = emulator.get('suction_on')
+            assert suction_on == (fault == 'silent'), (fault, message)  # else released
+            for call in clear:
+                emulator.call(*call)
+            emulator.call('set_pose', OBSERVE)
+            ok, again, again_s = _pick(cell)
+            assert ok and again.startswith(f'picked cluster 2 at {TARGET}'), (fault, again,
+                                                                              node.log)
+            assert not emulator.get('suction_on') and node.alive()
+            rows.append((fault, message, wall_s, again_s))
+        assert probe.spin_until(lambda: probe.received['/moransac/grasp_state'] and json.loads(
+            probe.received['/moransac/grasp_state'][-1].msg.data)['picks'] == 4, 5.0)
+        state = json.loads(probe.received['/moransac/grasp_state'][-1].msg.data)
+        assert state == {'state': 'idle', 'detail': again, 'picks': 4, 'failures': 3}, state
+        assert node.alive()
+    assert node.process.returncode == 0, node.log
+    assert node.log.count('reconnecting after:') == 3, node.log
+    assert 'suction switched off after reconnecting' in node.log  # after the silent one
+    for fault, message, wall_s, again_s in rows:
+        print(json.dumps({'fault': fault, 'answer': message, 'wall_s': wall_s,
+                          'next_pick_wall_s': again_s}))
