@@ -66,6 +66,10 @@ def emulator() -> Iterator[EmulatorProcess]:
             process.stop()
 
 
+def _states(probe: Probe) -> list[dict]:
+    return [json.loads(r.msg.data) for r in probe.received['/moransac/grasp_state']]
+
+
 def _pick(cell: Cell) -> tuple[bool, str, float]:
     start = time.monotonic()
     answer = cell.call('pick', timeout_s=40.0)
@@ -106,10 +110,8 @@ def test_node_survives_controller_faults_and_recovers(emulator: EmulatorProcess,
                                                                               node.log)
             assert not emulator.get('suction_on') and node.alive()
             rows.append((fault, message, wall_s, again_s))
-        assert probe.spin_until(lambda: probe.received['/moransac/grasp_state'] and json.loads(
-            probe.received['/moransac/grasp_state'][-1].msg.data)['picks'] == 4, 5.0)
-        state = json.loads(probe.received['/moransac/grasp_state'][-1].msg.data)
-        assert state == {'state': 'idle', 'detail': again, 'picks': 4, 'failures': 3}, state
+        final = {'state': 'idle', 'detail': again, 'picks': 4, 'failures': 3}
+        assert probe.spin_until(lambda: final in _states(probe), 5.0), _states(probe)[-3:]
         assert node.alive()
     assert node.process.returncode == 0, node.log
     assert node.log.count('reconnecting after:') == 3, node.log

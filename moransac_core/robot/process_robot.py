@@ -190,7 +190,8 @@ class _Worker:
         The next reply within ``timeout_s`` (log records on the way are logged); past it the
         worker is killed and RobotTimeoutError names ``why`` (by default a stalled controller).
         """
-        why = why if why is not None else f'the controller at {self.ip} stalled ur_rtde'
+        why = why if why is not None else (f'ur_rtde is stuck, as on a controller at {self.ip} '
+                                           'that stopped answering')
         deadline = time.monotonic() + timeout_s
         while True:
             left = deadline - time.monotonic()
