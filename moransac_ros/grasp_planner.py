@@ -201,7 +201,12 @@ class GraspPlannerNode(Node):
             self.get_logger().warning(f'skipping cloud: {exc}',
                                       throttle_duration_sec=LOG_PERIOD_S)
             return
-        selection = select_grasp(xyz, labels, self._config)
+        try:
+            selection = select_grasp(xyz, labels, self._config)
+        except (MoransacError, ValueError, MemoryError) as exc:  # absurd values in the cloud
+            self.get_logger().warning(f'skipping cloud: {type(exc).__name__}: {exc}',
+                                      throttle_duration_sec=LOG_PERIOD_S)
+            return
         with self._fresh:
             self._latest = (selection, _stamp_ns(msg.header.stamp))
             self._fresh.notify_all()

@@ -331,8 +331,6 @@ def test_robot_yaml_rejected_with_one_line(tmp_path: Path, text: bytes, match: s
     one_line(caught, str(path))
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason='moransac_core/robot/config.py load_robot_config catches OSError only')
 def test_robot_yaml_that_is_not_text(tmp_path: Path) -> None:
     from moransac_core.robot import load_robot_config
 

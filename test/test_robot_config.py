@@ -133,3 +133,11 @@ def test_hand_eye_matrix() -> None:
     T = HandEye(translation_m=(0.01, 0.02, 0.03), quaternion_xyzw=(0, 0, 1, 0)).T_tcp_cam
     assert T[:3, 3].tolist() == [0.01, 0.02, 0.03]
     assert T[:3, :3].round(12).tolist() == [[-1, 0, 0], [0, -1, 0], [0, 0, 1]]
+
+
+def test_loader_takes_dotted_keys_as_ros_does(tmp_path: Path) -> None:
+    path = _write(tmp_path, _HEAD + '    robot.ip: 10.0.0.7\n    robot:\n      backend: ur_rtde\n'
+                  '    safety.max_speed_m_s: 0.2\n')
+    setup = load_robot_config(path)
+    assert (setup.driver.ip, setup.driver.backend) == ('10.0.0.7', 'ur_rtde')
+    assert setup.safety.max_speed_m_s == 0.2

@@ -87,7 +87,8 @@ class RobotConfig:
     Attributes
     ----------
     backend : ``'sim'`` (:class:`~moransac_core.robot.sim.SimRobot`) or ``'ur_rtde'``
-        (:class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot`).
+        (:class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot`, in a worker process unless
+        ``isolate_driver`` is false).
     ip : the controller's address.
     dry_run : when true nothing that moves the arm or switches an output is sent; poses and
         inputs are still read. The default; set it false, on purpose, to move the arm.
@@ -402,6 +403,21 @@ def _build(cls: type, values: object, where: str) -> Any:
         raise ConfigError(f'{where}: {error}') from error
 
 
+def _nest(tree: object) -> object:
+    """Dotted keys (``robot.ip: x``, which ROS parameter files allow) as nested mappings."""
+    if not isinstance(tree, dict):
+        return tree
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        head, _, rest = str(key).partition('.')
+        value = _nest({rest: value}) if rest else _nest(value)
+        if isinstance(out.get(head), dict) and isinstance(value, dict):
+            out[head] = {**out[head], **value}
+        else:
+            out[head] = value
+    return out
+
+
 def load_robot_config(path: str | Path) -> RobotSetup:
     """
     Read a :class:`RobotSetup` from a ROS 2 parameter file of the grasp_planner node.
@@ -420,6 +436,9 @@ def load_robot_config(path: str | Path) -> RobotSetup:
     except OSError as error:
         raise ConfigError(f'{path}: cannot read the robot config ({error.strerror})') \
             from error
+    except UnicodeDecodeError as error:
+        raise ConfigError(f'{path}: not a text file ({error.reason} at byte '
+                          f'{error.start})') from error
     try:
         values = yaml.safe_load(text)
     except yaml.YAMLError as error:
@@ -432,6 +451,6 @@ def load_robot_config(path: str | Path) -> RobotSetup:
         raise ConfigError(f'{path}: expected grasp_planner: {{ros__parameters: ...}}, got '
                           f'{keys}')
     try:
-        return RobotSetup.from_dict(node['ros__parameters'] or {})
+        return RobotSetup.from_dict(_nest(node['ros__parameters'] or {}))
     except ConfigError as error:
         raise ConfigError(f'{path}: {error}') from error
