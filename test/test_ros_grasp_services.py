@@ -31,9 +31,10 @@ def _domain_id() -> int:
 
 
 def _cloud(box_x_m: float, header: Header):
-    """A table 0.45 m below the camera (label 1) and an 8 cm box top 5 cm above it (2)."""
+    """A table 0.45 m below the camera (label 1; x from -0.25 to 0.4 m) and an 8 cm box top 5 cm
+    above it (2)."""
     grid = np.arange(-0.25, 0.25, 0.005)
-    x, y = (a.reshape(-1) for a in np.meshgrid(grid, grid))
+    x, y = (a.reshape(-1) for a in np.meshgrid(np.arange(-0.25, 0.4, 0.005), grid))
     on_box = (np.abs(x - box_x_m) < 0.04) & (np.abs(y) < 0.04)
     table = np.stack([x[~on_box], y[~on_box], np.full((~on_box).sum(), CAMERA_HEIGHT_M)], 1)
     top = np.arange(-0.039, 0.0395, 0.002)  # symmetric: the centroid is the centre
