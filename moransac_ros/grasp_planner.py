@@ -69,6 +69,7 @@ POSE_TOPIC = '/moransac/grasp_pose'
 MARKER_TOPIC = '/moransac/grasp_marker'
 STATE_TOPIC = '/moransac/grasp_state'
 LOG_PERIOD_S = 5.0
+RELEASE_RETRY_S = 2.0
 _CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
             'robot.suction_output': ('standard', 'tool'),
             'robot.vacuum_input': ('digital', 'analog')}
@@ -137,6 +138,8 @@ class GraspPlannerNode(Node):
                                  output_qos(depth=1), callback_group=clouds)
         self.create_service(Trigger, '~/pick', self._on_pick, callback_group=motion)
         self.create_service(Trigger, '~/clear_table', self._on_clear, callback_group=motion)
+        # Suction a failed pick could not switch off is retried at once, not at the next pick.
+        self.create_timer(RELEASE_RETRY_S, self._retry_release, callback_group=motion)
         self._connect()
         self._publish_state('idle', 'ready' if self._robot.is_connected else 'robot offline')
 
@@ -166,6 +169,10 @@ class GraspPlannerNode(Node):
             return False
         self._rest_since_ns = self.get_clock().now().nanoseconds
         return True
+
+    def _retry_release(self) -> None:
+        if self._release_pending:
+            self._connect()
 
     def _arm_rested(self) -> None:
         """After the arm moved: later clouds must be stamped from now on."""
