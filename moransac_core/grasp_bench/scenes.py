@@ -22,7 +22,7 @@ import numpy as np
 
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.synthetic.appearance import random_colour, random_texture
-from moransac_core.synthetic.camera import intrinsics
+from moransac_core.synthetic.camera import intrinsics, orbit_pose
 from moransac_core.synthetic.config import SyntheticConfig
 from moransac_core.synthetic.layout import (
     Layout,
@@ -34,7 +34,7 @@ from moransac_core.synthetic.layout import (
 )
 from moransac_core.synthetic.obb import obb_corners, obb_overlaps
 from moransac_core.synthetic.objects import SceneObject, Texture
-from moransac_core.synthetic.poses import look_at, make_transform, rot_y, rot_z
+from moransac_core.synthetic.poses import make_transform, rot_y, rot_z
 from moransac_core.synthetic.scene import Scene, _assign_labels, _surroundings
 
 __all__ = ['BenchSceneConfig', 'observe_pose', 'round_scene', 'scene_from_objects']
@@ -357,13 +357,9 @@ def observe_pose(rng: np.random.Generator, scene: Scene,
         tilt = np.deg2rad(rng.uniform(*config.camera_tilt_deg))
         distance = rng.uniform(*config.camera_distance_m)
         azimuth = rng.uniform(0.0, 2 * np.pi)
-        offset = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
-                           np.cos(tilt)])
-        eye = target + distance * offset
-        forward = -np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-        T = look_at(eye, target, forward)
         roll = np.deg2rad(rng.uniform(-config.camera_roll_deg_max, config.camera_roll_deg_max))
-        T[:3, :3] = T[:3, :3] @ rot_z(roll)
+        T = orbit_pose(target, tilt, distance, azimuth, roll)
+        eye = T[:3, 3]
         if obb_overlaps(eye, np.eye(3), np.full(3, _EYE_CLEARANCE_M), centres, axes,
                         halves).any():
             continue

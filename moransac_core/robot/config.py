@@ -428,22 +428,9 @@ def load_robot_config(path: str | Path) -> RobotSetup:
     file, invalid YAML, an unknown key or a bad value raises
     :class:`~moransac_core.errors.ConfigError` with one line naming the file and the dotted key.
     """
-    import yaml
+    from moransac_core.io.yaml_files import read_yaml
 
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ConfigError(f'{path}: cannot read the robot config ({error.strerror})') \
-            from error
-    except UnicodeDecodeError as error:
-        raise ConfigError(f'{path}: not a text file ({error.reason} at byte '
-                          f'{error.start})') from error
-    try:
-        values = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        first = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ConfigError(f'{path}: not valid YAML ({first})') from error
+    values = read_yaml(path, 'the robot config')
     node = values.get('grasp_planner') if isinstance(values, dict) else None
     if not (isinstance(values, dict) and list(values) == ['grasp_planner']
             and isinstance(node, dict) and list(node) == ['ros__parameters']):

@@ -26,6 +26,21 @@ def camera_tilt_deg(T_world_cam: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(-T_world_cam[2, 2], -1.0, 1.0))))
 
 
+def orbit_pose(target: np.ndarray, tilt_rad: float, distance_m: float, azimuth_rad: float,
+               roll_rad: float = 0.0) -> np.ndarray:
+    """
+    ``T_world_cam`` of a camera ``distance_m`` from ``target`` (3,), looking at it from
+    ``tilt_rad`` off vertical at ``azimuth_rad`` (from +x, counter-clockwise), image top
+    away from the eye's side, rolled by ``roll_rad`` about the optical axis.
+    """
+    offset = np.array([np.sin(tilt_rad) * np.cos(azimuth_rad),
+                       np.sin(tilt_rad) * np.sin(azimuth_rad), np.cos(tilt_rad)])
+    forward = -np.array([np.cos(azimuth_rad), np.sin(azimuth_rad), 0.0])
+    T = look_at(target + distance_m * offset, target, forward)
+    T[:3, :3] = T[:3, :3] @ rot_z(roll_rad)
+    return T
+
+
 def sample_camera_pose(rng: np.random.Generator, scene: Scene,
                        config: SyntheticConfig | None = None, attempts: int = 50) -> np.ndarray:
     """
@@ -51,13 +66,9 @@ def sample_camera_pose(rng: np.random.Generator, scene: Scene,
             azimuth = -np.pi / 2 + rng.uniform(-1.2, 1.2)
         else:
             azimuth = rng.uniform(0.0, 2 * np.pi)
-        offset = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
-                           np.cos(tilt)])
-        eye = target + distance * offset
-        forward = -np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-        T = look_at(eye, target, forward)
         roll = np.deg2rad(rng.uniform(-config.camera_roll_deg_max, config.camera_roll_deg_max))
-        T[:3, :3] = T[:3, :3] @ rot_z(roll)
+        T = orbit_pose(target, tilt, distance, azimuth, roll)
+        eye = T[:3, 3]
         near = obb_overlaps(eye, np.eye(3), np.full(3, _EYE_CLEARANCE_M), centres, axes, halves)
         if not near.any():
             return T

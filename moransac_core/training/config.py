@@ -490,22 +490,10 @@ def load_train_config(yaml_path: str | Path) -> TrainConfig:
     Missing keys take their defaults; unknown keys raise
     :class:`~moransac_core.errors.ConfigError` naming the file and the dotted key.
     """
-    import yaml
+    from moransac_core.io.yaml_files import read_yaml
 
     path = Path(yaml_path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ConfigError(f'{path}: cannot read the training config ({error.strerror})') \
-            from error
-    except UnicodeDecodeError as error:
-        raise ConfigError(f'{path}: not a text (UTF-8) YAML file ({error.reason} at byte '
-                          f'{error.start})') from error
-    try:
-        values = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        first = str(error).strip().splitlines()[0] if str(error).strip() else 'YAMLError'
-        raise ConfigError(f'{path}: not valid YAML ({first})') from error
+    values = read_yaml(path, 'the training config')
     values = {} if values is None else values
     try:
         return TrainConfig.from_dict(values)
