@@ -1,6 +1,10 @@
-"""Helpers shared by the tests: small analytic RGB-D frames with exact plane labels."""
+"""Helpers shared by the tests: small analytic RGB-D frames with exact plane labels, and the UR
+emulator as a fixture body."""
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -27,3 +31,35 @@ def analytic_frame(height: int = 120, width: int = 160) -> Frame:
     rgb[:] = palette[labels]
     rgb = np.clip(rgb + rng.integers(-8, 9, rgb.shape), 0, 255).astype(np.uint8)
     return Frame(rgb=rgb, depth_m=depth, K=K, labels=labels, objects=objects, name='analytic')
+
+
+@contextmanager
+def running_emulator(time_scale: float, contact_z_m: float = 0.05) -> Iterator[object]:
+    """
+    A UR emulator process on the real UR ports for the duration of the block, with the
+    vacuum sealing at or below ``contact_z_m``; the test is skipped without ur_rtde, when
+    another emulator holds the port lock for a minute, or when a UR port is taken.
+    """
+    import importlib.util
+
+    import pytest
+
+    from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
+    from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+
+    if importlib.util.find_spec('rtde_control') is None:  # find, never import, ur_rtde here
+        pytest.skip('ur_rtde is not installed')
+    with port_lock(60.0) as locked:
+        if not locked:
+            pytest.skip('another UR emulator held the port lock for 60 s')
+        config = EmulatorConfig(time_scale=time_scale,
+                                vacuum=VacuumModel(contact_z_m=contact_z_m))
+        process = EmulatorProcess(config)
+        try:
+            process.start()
+        except EmulatorPortError as error:
+            pytest.skip(f'a UR port is taken: {error}')
+        try:
+            yield process
+        finally:
+            process.stop()

@@ -20,9 +20,9 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from helpers import running_emulator
 
-from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
-from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+from moransac_core.robot.emulator.process import EmulatorProcess
 from moransac_core.robot.emulator.protocol import (
     PackageReader,
     pack_package,
@@ -68,20 +68,8 @@ def disconnect(*interfaces: Any) -> None:
 
 @pytest.fixture(scope='module')
 def emulator() -> Iterator[EmulatorProcess]:
-    pytest.importorskip('rtde_receive')
-    with port_lock(60.0) as locked:
-        if not locked:
-            pytest.skip('another UR emulator held the port lock for 60 s')
-        config = EmulatorConfig(time_scale=2.0, vacuum=VacuumModel(contact_z_m=0.05))
-        process = EmulatorProcess(config)
-        try:
-            process.start()
-        except EmulatorPortError as error:
-            pytest.skip(f'a UR port is taken: {error}')
-        try:
-            yield process
-        finally:
-            process.stop()
+    with running_emulator(time_scale=2.0) as process:
+        yield process
 
 
 @pytest.fixture

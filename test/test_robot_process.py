@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import importlib.util
 import math
 import os
 import sys
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import running_emulator
 from test_robot_faults import APPROACH_CAM, POINT_CAM, TIME_SCALE, _setup
 
 from moransac_core.robot import (
@@ -45,8 +45,7 @@ from moransac_core.robot import (
     VacuumError,
     make_robot,
 )
-from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
-from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+from moransac_core.robot.emulator.process import EmulatorProcess
 
 OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]
 FAKE = RobotConfig(backend='ur_rtde', ip='127.0.0.1', dry_run=False, connect_timeout_s=0.3,
@@ -248,21 +247,8 @@ def test_safety_and_dry_run_are_decided_in_the_parent() -> None:
 
 @pytest.fixture(scope='module')
 def emulator() -> Iterator[EmulatorProcess]:
-    if importlib.util.find_spec('rtde_control') is None:  # find, never import, ur_rtde here
-        pytest.skip('ur_rtde is not installed')
-    with port_lock(60.0) as locked:
-        if not locked:
-            pytest.skip('another UR emulator held the port lock for 60 s')
-        config = EmulatorConfig(time_scale=TIME_SCALE, vacuum=VacuumModel(contact_z_m=0.05))
-        process = EmulatorProcess(config)
-        try:
-            process.start()
-        except EmulatorPortError as error:
-            pytest.skip(f'a UR port is taken: {error}')
-        try:
-            yield process
-        finally:
-            process.stop()
+    with running_emulator(time_scale=TIME_SCALE) as process:
+        yield process
 
 
 def test_make_robot_isolates_ur_rtde_and_a_pick_succeeds(emulator: EmulatorProcess) -> None:

@@ -12,7 +12,6 @@ docs/UR_EMULATOR.md is this test's output (``pytest -s``).
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
@@ -21,11 +20,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from helpers import running_emulator
 from std_msgs.msg import String
 from test_ros_grasp_services import Cell
 
-from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
-from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+from moransac_core.robot.emulator.process import EmulatorProcess
 from moransac_ros.harness import NodeProcess, Probe
 
 OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]  # config/robot.yaml, the emulator's start pose
@@ -49,21 +48,8 @@ def _domain_id() -> int:
 
 @pytest.fixture
 def emulator() -> Iterator[EmulatorProcess]:
-    if importlib.util.find_spec('rtde_control') is None:
-        pytest.skip('ur_rtde is not installed')
-    with port_lock(60.0) as locked:
-        if not locked:
-            pytest.skip('another UR emulator held the port lock for 60 s')
-        config = EmulatorConfig(time_scale=TIME_SCALE, vacuum=VacuumModel(contact_z_m=0.05))
-        process = EmulatorProcess(config)
-        try:
-            process.start()
-        except EmulatorPortError as error:
-            pytest.skip(f'a UR port is taken: {error}')
-        try:
-            yield process
-        finally:
-            process.stop()
+    with running_emulator(time_scale=TIME_SCALE) as process:
+        yield process
 
 
 def _states(probe: Probe) -> list[dict]:
