@@ -57,11 +57,11 @@ def windows(samples: list[tuple[float, dict[str, float]]], clouds: list[float],
         base = previous or {'frames_paired': 0, 'frames_segmented': 0, 'frames_dropped': 0}
         latencies = [s['latency_ms_median'] for s in inside if s['latency_ms_median'] > 0]
         rows.append({
-            'from_s': round(lo - start_s, 1), 'to_s': round(hi - start_s, 1),
+            'from_s': round(float(lo - start_s), 1), 'to_s': round(float(hi - start_s), 1),
             'paired': int(last['frames_paired'] - base['frames_paired']),
             'segmented': int(last['frames_segmented'] - base['frames_segmented']),
             'dropped': int(last['frames_dropped'] - base['frames_dropped']),
-            'clouds_received': sum(lo <= t < hi for t in clouds),
+            'clouds_received': int(sum(lo <= t < hi for t in clouds)),
             'latency_ms_median': round(float(np.median(latencies)), 0) if latencies else None,
             'latency_ms_max': max(s['latency_ms_max'] for s in inside),
             'rss_mb': last['rss_mb'],
