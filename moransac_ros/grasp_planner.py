@@ -70,6 +70,10 @@ MARKER_TOPIC = '/moransac/grasp_marker'
 STATE_TOPIC = '/moransac/grasp_state'
 LOG_PERIOD_S = 5.0
 RELEASE_RETRY_S = 2.0
+TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90.0),
+                 'min_height_m': (0.0, 10.0), 'cup_radius_m': (0.001, 0.5),
+                 'max_candidates_per_cluster': (1, 1000)}
+"""What ``ros2 param describe`` shows; GraspConfig validates every field."""
 _CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
             'robot.suction_output': ('standard', 'tool'),
             'robot.vacuum_input': ('digital', 'analog')}
@@ -83,7 +87,7 @@ def grasp_planner_specs() -> list[ParamSpec]:
         ParamSpec('dry_run', RobotConfig().dry_run, 'Plan and check every pick but send '
                   'nothing that moves the arm or switches an output. Set false, on purpose, '
                   'to move a real robot.', read_only=True),
-        *specs_from_dataclass('target', GraspConfig, read_only=True),
+        *specs_from_dataclass('target', GraspConfig, TARGET_RANGES, read_only=True),
         *specs_from_dataclass('robot', RobotConfig, fields=driver, read_only=True),
         *specs_from_dataclass('safety', SafetyConfig, read_only=True),
         *specs_from_dataclass('pick', PickConfig, read_only=True),
