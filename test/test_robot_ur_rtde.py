@@ -49,6 +49,8 @@ class Rig:
         self.connected = True
         self.safety_bits = 1              # normal mode
         self.input_bits = 0
+        self.output_bits = 0
+        self.stuck_outputs = False        # outputs acknowledge but never change
         self.analog = [0.0, 0.0]
         self.pose = list(OBSERVE)
 
@@ -102,6 +104,9 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
         def getActualDigitalInputBits(self):
             return rig.input_bits
 
+        def getActualDigitalOutputBits(self):
+            return rig.output_bits
+
         def getStandardAnalogInput0(self):
             return rig.analog[0]
 
@@ -117,13 +122,19 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
     class IO(Base):
         kind = 'RTDEIOInterface'
 
+        def _set(self, bit: int, level: bool) -> bool:
+            if not rig.stuck_outputs:
+                rig.output_bits = rig.output_bits | 1 << bit if level else \
+                    rig.output_bits & ~(1 << bit)
+            return True
+
         def setStandardDigitalOut(self, index, level):
             rig.enter('setStandardDigitalOut', index, level)
-            return True
+            return self._set(index, level)
 
         def setToolDigitalOut(self, index, level):
             rig.enter('setToolDigitalOut', index, level)
-            return True
+            return self._set(16 + index, level)
 
     out = {}
     for name, attr, cls in (('rtde_control', 'RTDEControlInterface', Control),
@@ -307,6 +318,23 @@ def test_suction_output_wiring(rig: Rig, driver: dict, call: tuple) -> None:
     robot.connect()
     robot.suction(True)
     assert rig.calls[-1] == call
+
+
+@pytest.mark.parametrize('driver, bit', [({}, 0), ({'suction_output': 'tool',
+                                                   'suction_output_index': 1}, 17)])
+def test_release_is_confirmed_on_the_output_bits(rig: Rig, driver: dict, bit: int) -> None:
+    robot = _robot(**driver)
+    robot.connect()
+    robot.suction(True)
+    assert rig.output_bits >> bit & 1
+    robot.suction(False)
+    assert not rig.output_bits >> bit & 1
+    robot.suction(True)
+    rig.stuck_outputs = True  # acknowledged, never applied: say so, after one more try
+    with pytest.raises(RobotError, match='still reads high after two tries; suction may '
+                       'still be on'):
+        robot.suction(False)
+    assert [name for name, _ in rig.calls[-2:]] == [rig.calls[-1][0]] * 2
 
 
 def test_vacuum_input_wiring(rig: Rig) -> None:

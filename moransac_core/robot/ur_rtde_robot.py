@@ -408,6 +408,33 @@ class UrRtdeRobot(Robot):
                 io.setToolDigitalOut
         if self._call(what, setter, cfg.suction_output_index, level) is False:
             raise self._diagnose(what, None)
+        if not on:  # releasing is safety: see the output actually switch, or say so
+            self._confirm_output(what, setter, level)
+
+    def _confirm_output(self, what: str, setter: Callable[..., Any], level: bool) -> None:
+        """
+        Wait until ``getActualDigitalOutputBits`` shows the ejector output at ``level``
+        (``_SETTLE_PERIODS`` RTDE periods), sending it once more if not; RobotError if it
+        still does not.
+        """
+        cfg = self.config
+        bit = cfg.suction_output_index + (16 if cfg.suction_output == 'tool' else 0)
+        receive = self._need('receive')
+        period = 1.0 / cfg.rtde_frequency_hz
+        for attempt in range(2):
+            if attempt:
+                self._call(what, setter, cfg.suction_output_index, level)
+            deadline = time.monotonic() + _SETTLE_PERIODS * period
+            while True:
+                bits = int(self._call('getActualDigitalOutputBits',
+                                      receive.getActualDigitalOutputBits))
+                if bool(bits >> bit & 1) == level:
+                    return
+                if time.monotonic() >= deadline:
+                    break
+                time.sleep(period)
+        raise RobotError(f'{what}: the output still reads {"high" if not level else "low"} '
+                         f'after two tries; suction may still be on')
 
     def stop(self) -> None:
         """``stopL`` with ``stop_accel_m_s2``."""
