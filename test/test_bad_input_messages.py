@@ -247,7 +247,7 @@ STARTUP_CASES = {
     'replay': 'no bag given',
     'grasp_planner -p target.strategy:=nope': 'GraspConfig.strategy must be one of',
     'grasp_planner -p robot.backend:=nope': 'RobotConfig.backend must be one of',
-    'grasp_planner -p target.min_cluster_points:=-5': 'Parameter target.min_cluster_points out of range',
+    'grasp_planner -p target.min_cluster_points:=-5': 'target.min_cluster_points out of range',
     'grasp_planner -p safety.workspace_min_m:=[1.0]': 'workspace_min_m must be 3 finite',
     'segmenter --params-file {wrong_type_yaml}': "expecting type 'INTEGER'",
 }
