@@ -22,13 +22,13 @@ grasp_planner node, so the node and the core tools read the same calibration:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.config_checks import build_dataclass, fail, is_int, is_number
 from moransac_core.errors import ConfigError
 from moransac_core.robot.errors import SafetyError
 from moransac_core.robot.safety import check_motion, check_pose
@@ -383,24 +383,8 @@ class RobotSetup:
                     raise ConfigError('robot.dry_run is spelled dry_run, at the top level')
                 given = {**given, **({'dry_run': values['dry_run']} if 'dry_run' in values
                                      else {})}
-            sections[name] = _build(section, given, key)
+            sections[name] = build_dataclass(section, given, key, prefix_config_errors=True)
         return cls(**sections)
-
-
-def _build(cls: type, values: object, where: str) -> Any:
-    """``cls(**values)`` after rejecting unknown keys, naming them by their dotted path."""
-    if not isinstance(values, dict):
-        raise ConfigError(f'{where} must be a mapping of {cls.__name__} fields, got '
-                          f'{type(values).__name__}')
-    known = [f.name for f in fields(cls)]
-    unknown = sorted(str(key) for key in set(values) - set(known))
-    if unknown:
-        raise ConfigError(f'unknown key(s) {", ".join(f"{where}.{k}" for k in unknown)}; '
-                          f'{where} takes {", ".join(known)}')
-    try:
-        return cls(**values)
-    except ConfigError as error:
-        raise ConfigError(f'{where}: {error}') from error
 
 
 def _nest(tree: object) -> object:

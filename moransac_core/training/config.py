@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from moransac_core.config_checks import build_dataclass
 from moransac_core.config_checks import fail as _fail
 from moransac_core.config_checks import is_int as _is_int
 from moransac_core.config_checks import is_number as _is_number
@@ -171,7 +172,7 @@ class DataConfig:
     def __post_init__(self) -> None:
         sources = self.sources
         if isinstance(sources, (list, tuple)):
-            sources = tuple(s if isinstance(s, SourceConfig) else _build(
+            sources = tuple(s if isinstance(s, SourceConfig) else build_dataclass(
                 SourceConfig, s, f'train.data.sources[{i}]') for i, s in enumerate(sources))
             object.__setattr__(self, 'sources', sources)
         if not (isinstance(self.sources, tuple) and self.sources):
@@ -406,7 +407,8 @@ class TrainConfig:
             object.__setattr__(self, 'model', _model_config(self.model))
         for name, cls in _GROUPS.items():
             if isinstance(getattr(self, name), dict):
-                object.__setattr__(self, name, _build(cls, getattr(self, name), f'train.{name}'))
+                built = build_dataclass(cls, getattr(self, name), f'train.{name}')
+                object.__setattr__(self, name, built)
         for name, cls in (('model', DPCConfig), *_GROUPS.items()):
             if not isinstance(getattr(self, name), cls):
                 _fail(self, name, f'a {cls.__name__} or a mapping of its fields')
@@ -455,7 +457,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
         """Build a config from :meth:`to_dict` output or YAML; unknown keys are an error."""
-        return _build(cls, values, 'train')
+        return build_dataclass(cls, values, 'train')
 
 
 def _model_config(values: dict[str, Any]) -> DPCConfig:
@@ -465,22 +467,6 @@ def _model_config(values: dict[str, Any]) -> DPCConfig:
         raise ConfigError(f'train.model: {error}') from error
     except ConfigError as error:
         raise ConfigError(f'train.model: {error}') from error
-
-
-def _build(cls: type, values: object, where: str) -> Any:
-    """``cls(**values)`` after rejecting unknown keys, naming them by their dotted path."""
-    if not isinstance(values, dict):
-        raise ConfigError(f'{where} must be a mapping of {cls.__name__} fields, got '
-                          f'{type(values).__name__}')
-    known = [f.name for f in fields(cls)]
-    unknown = sorted(str(key) for key in set(values) - set(known))
-    if unknown:
-        names = ', '.join(f'{where}.{key}' for key in unknown)
-        raise ConfigError(f'unknown key(s) {names}; {where} takes {", ".join(known)}')
-    try:
-        return cls(**values)
-    except TypeError as error:
-        raise ConfigError(f'{where}: {error}') from error
 
 
 def load_train_config(yaml_path: str | Path) -> TrainConfig:
