@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from moransac_core.cli import _positive_int, _split_list  # the command line's own types
 from moransac_core.errors import ConfigError
 
 __all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'NORMAL_STD', 'add_arguments', 'build_rows',
@@ -21,17 +22,6 @@ DEFAULT_METHODS = ('mo-ransac', 'ransac', 'gc-ransac', 'magsac', 'magsac++', 'op
                    'o3d-patches', NORMAL_STD)
 EXTRA_METHODS = (GROUND_TRUTH,)
 """Accepted by ``--methods`` but not run by default."""
-
-
-def _split(text: str) -> list[str]:
-    return [item.strip() for item in text.split(',') if item.strip()]
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text}')
-    return value
 
 
 def _non_negative_int(text: str) -> int:
@@ -52,11 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='boxes (planar objects) per round')
     parser.add_argument('--cylinders', type=_non_negative_int, default=2,
                         help='cans (curved objects) per round')
-    parser.add_argument('--methods', type=_split, default=list(DEFAULT_METHODS),
+    parser.add_argument('--methods', type=_split_list, default=list(DEFAULT_METHODS),
                         help='comma-separated, from segmentation methods, '
                         f'{NORMAL_STD} and {GROUND_TRUTH} (default: '
                         f'{",".join(DEFAULT_METHODS)})')
-    parser.add_argument('--strategies', type=_split, default=list(STRATEGIES),
+    parser.add_argument('--strategies', type=_split_list, default=list(STRATEGIES),
                         help='target selection strategies of the segmentation methods '
                         f'(default: {",".join(STRATEGIES)})')
     parser.add_argument('--seed', type=_non_negative_int, default=0,
