@@ -55,7 +55,7 @@ from moransac_core.robot import errors
 from moransac_core.robot.config import RobotConfig, SafetyConfig
 from moransac_core.robot.errors import RobotConnectionError, RobotError, RobotTimeoutError
 from moransac_core.robot.interface import Robot
-from moransac_core.robot.safety import check_motion, check_pose
+from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
 
 __all__ = ['ProcessRobot', 'describe_exit']
@@ -241,7 +241,7 @@ class _Worker:
         return process.exitcode
 
 
-class ProcessRobot(Robot):
+class ProcessRobot(CommandGate, Robot):
     """
     A UR arm driven through ur_rtde in a worker process (see the module docstring).
 
@@ -419,20 +419,13 @@ class ProcessRobot(Robot):
 
     # -- commands ----------------------------------------------------------------------------
 
-    def _withheld(self, name: str, *args: object) -> None:
-        self.dry_run_log.append((name, args))
-        log.info('dry run: %s%s not sent', name, args)
-
     def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
         """
         Check the move here (SafetyError), then ``moveL`` in the worker, bounded by the move's
         expected duration from the pose the worker reads first.
         """
-        target = check_pose(pose, self.safety, 'move_linear')
-        check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
-        if self.dry_run:
-            self._withheld('move_linear', tuple(float(v) for v in target), float(speed_m_s),
-                           float(accel_m_s2))
+        target = self._gated_move(pose, speed_m_s, accel_m_s2)
+        if target is None:
             return
         with self._lock:
             start = self.tcp_pose()

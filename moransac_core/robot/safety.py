@@ -10,6 +10,7 @@ inside along its path; :func:`check_waypoints` checks a whole plan before its fi
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
@@ -22,7 +23,7 @@ from moransac_core.robot.transforms import rotvec_to_matrix
 if TYPE_CHECKING:
     from moransac_core.robot.config import SafetyConfig
 
-__all__ = ['check_motion', 'check_pose', 'check_waypoints', 'tool_tilt_deg']
+__all__ = ['CommandGate', 'check_motion', 'check_pose', 'check_waypoints', 'tool_tilt_deg']
 
 _AXES = 'xyz'
 
@@ -87,3 +88,32 @@ def check_waypoints(waypoints: Iterable[tuple[str, object, float, float]],
     for name, pose, speed, accel in waypoints:
         check_pose(pose, safety, name)
         check_motion(speed, accel, safety, name)
+
+
+class CommandGate:
+    """
+    What stands between a real arm's backend and its driver: every move checked against
+    ``safety`` first, and in ``dry_run`` every command that moves or switches recorded in
+    ``dry_run_log`` and logged, never sent. A mixin of
+    :class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot` and
+    :class:`~moransac_core.robot.process_robot.ProcessRobot`, which set the three attributes.
+    """
+
+    safety: SafetyConfig
+    dry_run: bool
+    dry_run_log: list[tuple[str, tuple]]
+
+    def _withheld(self, name: str, *args: object) -> None:
+        self.dry_run_log.append((name, args))
+        logging.getLogger(type(self).__module__).info('dry run: %s%s not sent', name, args)
+
+    def _gated_move(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                    ) -> np.ndarray | None:
+        """The checked (6,) target (SafetyError when refused), or None in dry run."""
+        target = check_pose(pose, self.safety, 'move_linear')
+        check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
+        if self.dry_run:
+            self._withheld('move_linear', tuple(float(v) for v in target), float(speed_m_s),
+                           float(accel_m_s2))
+            return None
+        return target

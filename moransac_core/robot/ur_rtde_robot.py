@@ -49,7 +49,7 @@ from moransac_core.robot.errors import (
     RobotTimeoutError,
 )
 from moransac_core.robot.interface import Robot
-from moransac_core.robot.safety import check_motion, check_pose
+from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
 
 __all__ = ['UrRtdeRobot', 'import_rtde', 'probe_controller']
@@ -123,7 +123,7 @@ def _disconnect_quietly(interface: Any) -> None:
         log.debug('disconnect failed: %s', error)
 
 
-class UrRtdeRobot(Robot):
+class UrRtdeRobot(CommandGate, Robot):
     """
     A UR arm driven through ur_rtde, with bounded calls and a dry-run mode.
 
@@ -356,10 +356,6 @@ class UrRtdeRobot(Robot):
 
     # -- commands ------------------------------------------------------------------------
 
-    def _withheld(self, name: str, *args: object) -> None:
-        self.dry_run_log.append((name, args))
-        log.info('dry run: %s%s not sent', name, args)
-
     def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
         """
         ``moveL`` to ``pose``, blocking; the bound is the estimated duration plus a margin.
@@ -367,11 +363,8 @@ class UrRtdeRobot(Robot):
         The pose and motion are checked against the safety config first (SafetyError), and a
         protective stop is reported before sending (ProtectiveStopError).
         """
-        target = check_pose(pose, self.safety, 'move_linear')
-        check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
-        if self.dry_run:
-            self._withheld('move_linear', tuple(float(v) for v in target), float(speed_m_s),
-                           float(accel_m_s2))
+        target = self._gated_move(pose, speed_m_s, accel_m_s2)
+        if target is None:
             return
         control = self._need('control')
         if self.protective_stopped():
