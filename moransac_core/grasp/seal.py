@@ -60,15 +60,17 @@ def _none(reason: str) -> CupSpots:
     return CupSpots(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), reason)
 
 
-def edge_clearance(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def edge_clearance(uv: np.ndarray, tree: cKDTree | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
     """
     Rasterise in-plane points ``uv`` (N, 2) and return each cell's distance to the edge.
 
     Returns ``(clearance_m, origin, cell_m)``: clearance (rows, cols) in metres (0 outside),
     the uv of cell (0, 0)'s centre and the cell size. Single empty cells with at least 7 of 8
-    occupied neighbours are sensor speckle, not edges, and count as occupied.
+    occupied neighbours are sensor speckle, not edges, and count as occupied. ``tree`` is a
+    kd-tree of ``uv`` when the caller has one.
     """
-    tree = cKDTree(uv)
+    tree = tree if tree is not None else cKDTree(uv)
     step = max(1, len(uv) // _SPACING_SAMPLE)
     distance, _ = tree.query(uv[::step], k=min(5, len(uv)))
     # The 4th neighbour is one grid pitch away on a pixel grid; 1.5 of it leaves no empty
@@ -138,19 +140,20 @@ def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
     """
     radius = config.cup_radius_m
     uv = _plane_coordinates(points, centroid, rotation)
-    clearance, origin, cell = edge_clearance(uv)
+    tree = cKDTree(uv)
+    clearance, origin, cell = edge_clearance(uv, tree)
     needed = radius + config.edge_margin_m
     best = float(clearance.max(initial=0.0))
     if best < needed:
         return _none(f'no room for the cup: {best * 1e3:.0f} mm from the edge at most, '
                      f'needs {needed * 1e3:.0f} mm')
     cells = _spread_spots(clearance, needed, radius / cell, config.max_candidates_per_cluster)
-    tree = cKDTree(uv)
     kept: list[tuple[np.ndarray, np.ndarray, float, float]] = []
     last_problem = ''
     for cell_index in cells:
         centre = origin + cell_index * cell
-        under = points[tree.query_ball_point(centre, radius)]
+        inside = tree.query_ball_point(centre, radius)
+        under = points[inside]
         if len(under) < 10:
             last_problem = 'too few points under the cup'
             continue
@@ -162,7 +165,7 @@ def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
         if rms > config.max_footprint_rms_m:
             last_problem = f'not flat under the cup (RMS {rms * 1e3:.1f} mm)'
             continue
-        step = _rim_step(uv[tree.query_ball_point(centre, radius)] - centre, residual, radius)
+        step = _rim_step(uv[inside] - centre, residual, radius)
         if step > config.max_rim_step_m:
             last_problem = f'a step under the rim ({step * 1e3:.1f} mm)'
             continue
