@@ -93,13 +93,17 @@ def _fmt_mm(value_m: float) -> str:
     return f'{value_m * 1e3:.0f} mm'
 
 
+def _above_table(points: np.ndarray, clusters: ClusterSet, table: int) -> np.ndarray:
+    """Signed distance of ``points`` (..., 3) above the table cluster's plane."""
+    plane = clusters.planes[table]
+    return points @ plane[:3] + plane[3]
+
+
 def _eligible(clusters: ClusterSet, table: int, config: GraspConfig,
               ) -> tuple[list[int], list[SkippedCluster], np.ndarray]:
     """Cluster indices that may be picked, the skipped ones, and every cluster's height."""
-    table_normal = clusters.normals[table]
-    table_d = -float(table_normal @ clusters.centroids[table])
-    heights = clusters.centroids @ table_normal + table_d
-    cos_tilt = tilt_cos(clusters.normals, table_normal)
+    heights = _above_table(clusters.centroids, clusters, table)
+    cos_tilt = tilt_cos(clusters.normals, clusters.normals[table])
     keep, skipped = [], []
     for i in range(len(clusters)):
         label = int(clusters.labels[i])
@@ -157,7 +161,6 @@ def _seal_candidates(xyz: np.ndarray, labels: np.ndarray, clusters: ClusterSet,
                      keep: list[int], table: int, config: GraspConfig,
                      ) -> tuple[GraspCandidates, list[SkippedCluster]]:
     table_normal = clusters.normals[table]
-    table_d = -float(table_normal @ clusters.centroids[table])
     order = np.argsort(labels, kind='stable')
     starts = np.searchsorted(labels[order], clusters.labels)
     parts, skipped = [], []
@@ -169,7 +172,7 @@ def _seal_candidates(xyz: np.ndarray, labels: np.ndarray, clusters: ClusterSet,
             continue
         cos_tilt = tilt_cos(spots.normal, table_normal)
         rms_term = np.clip(1.0 - spots.rms_m / config.max_footprint_rms_m, 0.0, 1.0)
-        heights = spots.point @ table_normal + table_d
+        heights = _above_table(spots.point, clusters, table)
         score = (config.height_weight * heights / config.height_scale_m
                  + config.edge_weight * clearance_score(spots.clearance_m, config)
                  + config.flatness_weight * rms_term + config.angle_weight * cos_tilt)
@@ -228,13 +231,12 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
                   f'{skipped[0].label}: {skipped[0].reason}')
         return GraspSelection(candidates, tuple(skipped), table_label, None, reason)
     position = int(np.searchsorted(clusters.labels, candidates.cluster[0]))
-    table_normal = clusters.normals[table]
     point = candidates.point[0]
     best = GraspChoice(
         point=point.copy(), normal=-candidates.approach[0],
         rotation=tool_rotation(candidates.approach[0], clusters.rotations[position][:, 0]),
         cluster=int(candidates.cluster[0]), score=float(candidates.score[0]),
-        height_m=float((point - clusters.centroids[table]) @ table_normal))
+        height_m=float(_above_table(point, clusters, table)))
     return GraspSelection(candidates, tuple(skipped), table_label, best, None)
 
 
