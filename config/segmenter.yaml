@@ -6,6 +6,7 @@ segmenter:
     method: mo-ransac
     model_path: ''
     device: cpu
+    precision: auto
     reliability: reliable
     diagnostics_period_s: 1.0
     sync:

@@ -38,11 +38,17 @@ from moransac_core.io.frames import Frame
 from moransac_core.merge import MergeConfig
 from moransac_core.methods import METHODS
 from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.precision import PRECISIONS
 from moransac_core.segmentation import PlaneSegmenter
 from moransac_ros.conversions import ConversionError, labelled_cloud, rgbd_frame, stamp_to_ns
 from moransac_ros.diagnostics import PipelineStats, diagnostic_array
 from moransac_ros.markers import plane_markers
-from moransac_ros.params import ParamSpec, dataclass_from_params, declare_parameters
+from moransac_ros.params import (
+    ParamSpec,
+    attribute_docs,
+    dataclass_from_params,
+    declare_parameters,
+)
 from moransac_ros.params import specs_from_dataclass as from_dataclass
 from moransac_ros.qos import RELIABILITY, input_qos, output_qos
 from moransac_ros.runner import run_node
@@ -71,6 +77,8 @@ def segmenter_specs() -> list[ParamSpec]:
                   'the weights shipped in moransac_core/weights.', read_only=True),
         ParamSpec('device', learned.device, 'Torch device of the DPC network.',
                   read_only=True),
+        ParamSpec('precision', learned.precision, attribute_docs(MORansacConfig)['precision'],
+                  choices=PRECISIONS, read_only=True),
         ParamSpec('reliability', 'reliable', 'Reliability of the camera subscriptions '
                   '(qos_overrides.<topic>.subscription.* take precedence).',
                   choices=tuple(RELIABILITY), read_only=True),
@@ -105,7 +113,7 @@ def build_segmenter(values: dict[str, Any]) -> PlaneSegmenter:
     variant = {name: variant for variant, name in METHOD_NAMES.items()}[method]
     config = MORansacConfig(variant=variant, merge=merge,
                             weights_path=values['model_path'] or None,
-                            device=values['device'])
+                            device=values['device'], precision=values['precision'])
     return MORansacSegmenter(config, seed=seed)
 
 
@@ -145,9 +153,12 @@ class SegmenterNode(Node):
         self._worker = threading.Thread(target=self._work, name='segmenter-worker',
                                         daemon=True)
         self._worker.start()
+        precision = getattr(self._segmenter, 'precision', None)
+        network = '' if precision is None else (
+            f', network {precision.precision}: {precision.reason}')
         self.get_logger().info(
             f'segmenting {topics.color} + {topics.depth} with {self._values["method"]} '
-            f'({self._pipeline.num_points} points, {self._values["reliability"]})')
+            f'({self._pipeline.num_points} points, {self._values["reliability"]}{network})')
 
     def _warm_up(self) -> None:
         # The first segmentation pays one-off costs (Open3D's thread pools, torch kernels):

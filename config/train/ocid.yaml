@@ -13,7 +13,7 @@ max_steps: null
 seed: 0
 threads: 0
 device: auto
-autocast_bf16: false        # true on GPUs with fast bfloat16 (Ampere and later)
+precision: auto              # bf16 on GPUs with bfloat16 (Ampere and later) and CPUs with AMX or AVX512_BF16
 progress: true
 log_every_steps: 10
 checkpoint_every_steps: 500

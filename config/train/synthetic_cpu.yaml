@@ -13,7 +13,7 @@ max_steps: 1200
 seed: 0
 threads: 1
 device: cpu
-autocast_bf16: true
+precision: auto             # bf16 only where the CPU has native bf16 and it measures faster
 progress: true
 log_every_steps: 1
 checkpoint_every_steps: 100

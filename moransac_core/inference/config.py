@@ -13,6 +13,7 @@ from pathlib import Path
 
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.merge import MergeConfig
+from moransac_core.precision import PRECISIONS
 
 VARIANTS = ('rgbd', 'depth', 'fps-postprocess')
 """``rgbd``: DPC on 9-D points (xyz, rgb, normal), the paper's MO-RANSAC (RGB + Depth).
@@ -67,7 +68,12 @@ class MORansacConfig:
     weights_path : DPC checkpoint; None: ``moransac_core/weights/dpc_rgbd.pt`` or
         ``dpc_depth.pt`` (:data:`DEFAULT_WEIGHTS`). Unused by ``fps-postprocess``.
     device : Torch device of the network.
-    bf16 : Run the network under bfloat16 autocast (votes come back float32).
+    precision : The network's compute precision, one of ``auto``, ``fp32``, ``bf16``
+        (:data:`~moransac_core.precision.PRECISIONS`); ``auto``: bf16 only where the
+        CPU has native bf16 (AMX or AVX512_BF16) and a measurement at load time finds it
+        faster, fp32 otherwise (votes come back float32 either way).
+    bf16 : Deprecated, use ``precision``: True is ``bf16``, False ``fp32``, None (the
+        default) leaves ``precision`` in charge.
     torch_threads : Intra-op threads of the network's forward pass (set around it, then
         restored); None: torch's default. On a small machine shared with other busy
         processes 1 can be several times faster than 2 (OpenMP threads that wait for each
@@ -91,7 +97,8 @@ class MORansacConfig:
     reassign_radius_m: float = 0.02
     weights_path: str | Path | None = None
     device: str = 'cpu'
-    bf16: bool = True
+    precision: str = 'auto'
+    bf16: bool | None = None
     torch_threads: int | None = None
 
     def __post_init__(self) -> None:
@@ -117,9 +124,17 @@ class MORansacConfig:
                 fail(self, name, 'a finite number > 0')
         if not isinstance(self.merge, MergeConfig):
             fail(self, 'merge', 'a MergeConfig')
-        for name in ('reassign_outliers', 'bf16'):
-            if not isinstance(getattr(self, name), bool):
-                fail(self, name, 'a bool')
+        if not isinstance(self.reassign_outliers, bool):
+            fail(self, 'reassign_outliers', 'a bool')
+        if self.precision not in PRECISIONS:
+            fail(self, 'precision', f'one of {PRECISIONS}')
+        if self.bf16 is not None:
+            if not isinstance(self.bf16, bool):
+                fail(self, 'bf16', 'None or a bool (deprecated: use precision)')
+            legacy = 'bf16' if self.bf16 else 'fp32'
+            if self.precision not in ('auto', legacy):
+                fail(self, 'bf16', f'None, or agreeing with precision={self.precision!r}')
+            object.__setattr__(self, 'precision', legacy)
         if self.weights_path is not None and not isinstance(self.weights_path, (str, Path)):
             fail(self, 'weights_path', 'None or a path')
         if not (isinstance(self.device, str) and self.device):

@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +48,12 @@ from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import orient_towards_origin
 from moransac_core.inference.config import MORansacConfig
 from moransac_core.merge import merge_clusters
+from moransac_core.precision import (
+    PrecisionChoice,
+    autocast,
+    measure_forward,
+    resolve_precision,
+)
 from moransac_core.ransac import INVALID_PLANE, is_valid_plane, ransac_planes_batched
 from moransac_core.segmentation import Segmentation
 
@@ -58,6 +66,9 @@ STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
 
 _REASSIGN_NEIGHBOURS = 8
 """Kept neighbours an unassigned point may take its cluster from."""
+
+_MEASURE_POINTS = 8192
+"""Points of the synthetic part that ``precision: auto`` times in both precisions."""
 
 
 # --- split -----------------------------------------------------------------------------------
@@ -117,9 +128,45 @@ class _Network:
                 f'{name}: checkpoint {path} takes {self.dpc.in_channels}-D points, variant '
                 f'{config.variant!r} needs {9 if config.use_rgb else 6}-D')
         self.device = torch.device(config.device)
-        self.bf16 = config.bf16
         self.max_points = config.max_network_points
         self.threads = config.torch_threads
+        self.precision = resolve_precision(
+            config.precision, config.device, measure=self._measure,
+            cache_key=f'dpc{self.dpc.in_channels}')
+        self.bf16 = self.precision.bf16
+
+    def _measure(self) -> tuple[float, float]:
+        """Seconds of one fp32 and one bf16 pass over a typical part (``auto``'s check)."""
+        import torch
+
+        from moransac_core.model import prepare_input
+
+        rng = np.random.default_rng(0)
+        n = max(self.dpc.min_points, _MEASURE_POINTS)
+        xyz = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(0.6, 0.9, n)])
+        extra = [rng.uniform(0, 1, (n, 3))] if self.dpc.use_rgb else []
+        features = np.concatenate([xyz, *extra, np.tile([0.0, 0.0, -1.0], (n, 1))], axis=1)
+        network_input, hierarchy = prepare_input(features, self.dpc)
+        network_input, hierarchy = network_input.to(self.device), hierarchy.to(self.device)
+
+        def run(bf16: bool) -> None:
+            with self._threads(), torch.inference_mode(), autocast(self.device.type, bf16):
+                self.model(network_input, hierarchy)
+
+        return measure_forward(run)
+
+    @contextmanager
+    def _threads(self) -> Iterator[None]:
+        """Run with ``torch_threads`` intra-op threads, then restore torch's setting."""
+        import torch
+
+        threads = torch.get_num_threads()
+        if self.threads is not None:
+            torch.set_num_threads(self.threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(threads)
 
     def votes(self, features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """
@@ -140,15 +187,8 @@ class _Network:
         if m < self.dpc.min_points:
             index = np.concatenate([index, index[rng.integers(0, m, self.dpc.min_points - m)]])
         network_input, hierarchy = prepare_input(features[index], self.dpc)
-        threads = torch.get_num_threads()
-        if self.threads is not None:
-            torch.set_num_threads(self.threads)
-        try:
-            with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16,
-                                                        enabled=self.bf16):
-                out = self.model(network_input.to(self.device), hierarchy.to(self.device))
-        finally:
-            torch.set_num_threads(threads)
+        with self._threads(), torch.inference_mode(), autocast(self.device.type, self.bf16):
+            out = self.model(network_input.to(self.device), hierarchy.to(self.device))
         votes = out[0, :m].float().cpu().numpy().astype(np.float64)
         if m == n:
             return votes
@@ -334,6 +374,11 @@ class MORansacSegmenter:
         path = self.config.resolved_weights_path()
         self._network = None if path is None else _Network(path, self.config, self.name)
         self.last_stage_seconds: dict[str, float] = {}
+
+    @property
+    def precision(self) -> PrecisionChoice | None:
+        """The precision the network runs in and why (None without a network)."""
+        return self._network.precision if self._network is not None else None
 
     @property
     def unit_m(self) -> float:

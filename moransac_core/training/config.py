@@ -34,6 +34,7 @@ from moransac_core.config_checks import is_int as _is_int
 from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
 from moransac_core.model.config import DPCConfig
+from moransac_core.precision import PRECISIONS
 
 TRAIN_SEED_MIN = 1000
 """Smallest synthetic series seed a training source may use."""
@@ -373,7 +374,12 @@ class TrainConfig:
     epochs : Passes over the data (one epoch = the sources' epoch shares together); the
         run takes ``ceil(epochs * epoch_size / (batch_size * world_size))`` steps.
     seed : Seeds the weights' initialisation and every per-sample generator.
-    autocast_bf16 : Run the network's forward pass under bfloat16 autocast.
+    precision : Compute precision of the network's forward pass, one of ``auto``,
+        ``fp32``, ``bf16`` (:data:`~moransac_core.precision.PRECISIONS`); ``auto``: bf16
+        autocast only where the CPU has native bf16 and a short measurement at the start
+        finds it faster (a GPU with bf16 always), fp32 otherwise.
+    autocast_bf16 : Deprecated, use ``precision``: True is ``bf16``, False ``fp32``, null
+        (the default) leaves ``precision`` in charge.
     threads : Torch intra-op threads of each training process (0: leave torch's default).
     device : ``'auto'``, ``'cpu'`` or ``'cuda'``.
     log_every_steps : Write a CSV row every n steps (and on validation steps).
@@ -393,7 +399,8 @@ class TrainConfig:
     max_steps: int | None = 1000
     epochs: float | None = None
     seed: int = 0
-    autocast_bf16: bool = False
+    precision: str = 'auto'
+    autocast_bf16: bool | None = None
     threads: int = 0
     device: str = 'auto'
     log_every_steps: int = 1
@@ -420,7 +427,15 @@ class TrainConfig:
         if self.epochs is not None:
             _check_number(self, 'epochs', 0.0, low_open=True)
         _check_int(self, 'seed', 0, 2**63 - 1)  # torch.manual_seed takes an int64
-        _check_bool(self, 'autocast_bf16')
+        if self.precision not in PRECISIONS:
+            _fail(self, 'precision', f'one of {PRECISIONS}')
+        if self.autocast_bf16 is not None:
+            _check_bool(self, 'autocast_bf16')
+            legacy = 'bf16' if self.autocast_bf16 else 'fp32'
+            if self.precision not in ('auto', legacy):
+                _fail(self, 'autocast_bf16', f'null, or agreeing with precision '
+                      f'{self.precision!r}')
+            object.__setattr__(self, 'precision', legacy)
         _check_int(self, 'threads', 0)
         if self.device not in DEVICES:
             _fail(self, 'device', f'one of {DEVICES}')

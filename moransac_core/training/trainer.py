@@ -34,6 +34,7 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,7 @@ from moransac_core.errors import ConfigError
 from moransac_core.model.checkpoint import load_checkpoint, save_checkpoint
 from moransac_core.model.errors import CheckpointError
 from moransac_core.model.network import DPCNet
+from moransac_core.precision import PrecisionChoice, autocast, measure_forward, resolve_precision
 from moransac_core.training.config import OptimConfig, TrainConfig, save_train_config
 from moransac_core.training.data import (
     Batch,
@@ -180,21 +182,56 @@ def _unwrap(model: nn.Module) -> DPCNet:
     return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
 
 
+def training_precision(config: TrainConfig, device: torch.device,
+                       model: nn.Module | None = None,
+                       make_batch: Callable[[], Batch] | None = None) -> PrecisionChoice:
+    """
+    The precision of the run: ``config.precision``, with ``auto`` resolved for ``device``.
+
+    Given ``model`` and ``make_batch``, ``auto`` on a CPU with native bf16 times a forward
+    pass over one batch in both precisions (eval mode, no gradients; the mode is restored)
+    and keeps bf16 only when it is faster
+    (:func:`~moransac_core.precision.resolve_precision`); without them the CPU's capability
+    decides alone. Resolved once per process.
+    """
+    measure = None
+    if model is not None and make_batch is not None:
+        def measure() -> tuple[float, float]:
+            batch = make_batch().to(device)
+
+            def run(bf16: bool) -> None:
+                with torch.no_grad(), autocast(device.type, bf16):
+                    model(batch.features, batch.hierarchy)
+
+            was_training = model.training
+            model.eval()
+            try:
+                return measure_forward(run, repeats=2)
+            finally:
+                model.train(was_training)
+
+    return resolve_precision(config.precision, str(device), measure=measure,
+                             cache_key='train')
+
+
 def training_step(model: nn.Module, optimizer: torch.optim.Optimizer, batch: Batch,
                   config: TrainConfig, device: torch.device,
-                  data_seconds: float = 0.0) -> StepResult:
+                  data_seconds: float = 0.0, bf16: bool | None = None) -> StepResult:
     """
     One optimiser step on ``batch``: votes, pseudo-labels, loss, backward, update.
 
     ``model`` is a :class:`~moransac_core.model.network.DPCNet` or its DDP wrapper (in train
-    mode). The forward pass runs under bfloat16 autocast if ``config.autocast_bf16``; the
-    votes, the pseudo-labels and the loss are float32. The RANSAC generator of each cloud is
+    mode). The forward pass runs under bfloat16 autocast if ``bf16`` (None: as
+    :func:`training_precision` of ``config`` decides); the votes, the pseudo-labels and the
+    loss are float32. The RANSAC generator of each cloud is
     :func:`~moransac_core.training.data.loss_generator` of its sample number.
     """
+    if bf16 is None:
+        bf16 = training_precision(config, device).bf16
     unit = _unwrap(model).config.coord_unit_m
     start = time.perf_counter()
     batch = batch.to(device)
-    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.autocast_bf16):
+    with autocast(device.type, bf16):
         votes = model(batch.features, batch.hierarchy)
     votes = votes.float()
     forward_done = time.perf_counter()
@@ -325,6 +362,20 @@ class Trainer:
             self.total_steps = steps_for_epochs(config.epochs, self.sources,
                                                 config.data.batch_size, self.context.world_size)
         self.dataset = TrainingSamples(self.sources, config)
+        # One process measures; several ranks decide on the capability alone, so they agree.
+        single = self.context.world_size == 1
+        self.precision = training_precision(
+            config, self.context.device, self.model if single else None,
+            self._first_batch if single else None)
+        if self.context.is_main:
+            logger.info('precision %s (%s): %s', self.precision.precision,
+                        self.precision.requested, self.precision.reason)
+
+    def _first_batch(self) -> Batch:
+        from moransac_core.training.data import collate_samples
+
+        size = min(self.config.data.batch_size, len(self.dataset))
+        return collate_samples([self.dataset[i] for i in range(size)])
 
     def _check_out_dir(self, resume: bool) -> None:
         if resume:
@@ -419,7 +470,7 @@ class Trainer:
                 for group in self.optimizer.param_groups:
                     group['lr'] = lr
                 result = training_step(model, self.optimizer, batch, config, context.device,
-                                       data_seconds)
+                                       data_seconds, self.precision.bf16)
                 step_seconds = sum(result.seconds.values())
                 numbers = self._average([result.loss, result.inlier_term, result.outlier_term,
                                          result.inlier_fraction])
@@ -438,7 +489,7 @@ class Trainer:
                 every = config.validation.every_steps
                 if validation is not None and every and (self.step % every == 0 or last):
                     self.last_validation = validate(self.model, validation, config,
-                                                    context.device)
+                                                    context.device, self.precision.bf16)
                     row.update(self.last_validation)
                     if progress is not None:
                         progress.write(f'step {self.step}: ' + ', '.join(
@@ -490,7 +541,8 @@ class Trainer:
             (self.out_dir / 'validation_baseline.json').write_text(json.dumps(
                 {'what': 'zero votes: FPS seeds, nearest seed on x (no network)', **baseline},
                 indent=1))
-            initial = validate(self.model, frames, self.config, self.context.device)
+            initial = validate(self.model, frames, self.config, self.context.device,
+                               self.precision.bf16)
             log.write({'step': 0, 'seconds': 0.0, **initial})
             logger.info('validation baseline (zero votes): %s', _format(baseline))
             logger.info('validation at step 0: %s', _format(initial))

@@ -32,6 +32,7 @@ from moransac_core.geometry.cloud import backproject, labels_to_image, valid_dep
 from moransac_core.io.frames import Frame
 from moransac_core.metrics import evaluate_labels
 from moransac_core.model.network import DPCNet, assign_clusters
+from moransac_core.precision import autocast, resolve_precision
 from moransac_core.training.config import TrainConfig
 from moransac_core.training.data import Sample, prepare_sample
 from moransac_core.training.losses import contrastive_loss
@@ -133,13 +134,17 @@ def _mean(rows: list[dict[str, float]]) -> dict[str, float]:
 
 @torch.no_grad()
 def validate(model: DPCNet, frames: list[ValidationFrame], config: TrainConfig,
-             device: torch.device) -> dict[str, float]:
+             device: torch.device, bf16: bool | None = None) -> dict[str, float]:
     """
     Score ``model`` on the validation frames; returns the means of :data:`METRICS`.
 
-    The model is put in eval mode (BatchNorm running statistics) and back in its previous
-    mode afterwards.
+    The forward passes run under bfloat16 autocast if ``bf16`` (None: as
+    ``config.precision`` resolves on ``device``, :func:`~moransac_core.precision
+    .resolve_precision`). The model is put in eval mode (BatchNorm running statistics) and
+    back in its previous mode afterwards.
     """
+    if bf16 is None:
+        bf16 = resolve_precision(config.precision, str(device), cache_key='train').bf16
     was_training = model.training
     model.eval()
     rows = []
@@ -147,8 +152,7 @@ def validate(model: DPCNet, frames: list[ValidationFrame], config: TrainConfig,
         for frame in frames:
             sample = frame.sample
             features = sample.features.to(device)
-            with torch.autocast(device.type, dtype=torch.bfloat16,
-                                enabled=config.autocast_bf16):
+            with autocast(device.type, bf16):
                 votes = model(features, sample.hierarchy.to(device))
             rows.append(_frame_metrics(frame, votes.float().cpu(), config))
     finally:
