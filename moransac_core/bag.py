@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from moransac_core.errors import MoransacError
+from moransac_core.geometry.cloud import valid_depth_mask
 from moransac_core.io.frames import Frame
 
 __all__ = [
@@ -327,7 +328,8 @@ def write_rgbd_bag(
     with BagWriter(path, storage) as writer:
         for index, frame in enumerate(frames):
             stamp = start_ns + round(index * period_s * 1e9)
-            depth_mm = np.round(np.nan_to_num(frame.depth_m) * DEPTH_MM_PER_M)
+            depth = np.where(valid_depth_mask(frame.depth_m), frame.depth_m, 0.0)
+            depth_mm = np.round(depth * DEPTH_MM_PER_M)
             depth_mm = np.clip(depth_mm, 0, np.iinfo(np.uint16).max).astype('<u2')
             writer.write(topics.camera_info, stamp,
                          camera_info_message(frame.K, frame.shape, stamp, topics.frame_id))

@@ -50,7 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument('--out', type=Path, required=True, help='output folder')
 
     segment = sub.add_parser('segment', help='segment frame files into plane instances')
-    segment.add_argument('frames', nargs='+', type=Path, help='frame .npz files')
+    segment.add_argument('frames', nargs='+', type=Path,
+                         help='frame .npz files, NNNN-color.png halves of PNG pairs (with '
+                         'camera_params.json beside them) or folders of either; writes '
+                         'OUT/<frame name>.npz')
     segment.add_argument('--method', choices=METHODS, default='mo-ransac')
     segment.add_argument('--out', type=Path, required=True, help='output folder')
     segment.add_argument('--overlay', action='store_true', help='also write an overlay PNG')
@@ -84,8 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
                            'quality (docs/BENCHMARKS.md)')
     bench.add_argument('what', choices=('stages', 'merge', 'lab', 'grasp'),
                        help='stages: median ms per stage; merge: merge time at --sizes points '
-                       '(first --methods entry); lab: label-free quality on --frames; grasp: '
-                       'suction target selection time per strategy')
+                       '(each --methods entry; mo-ransac, mo-ransac-depth, fps-postprocess); '
+                       'lab: label-free quality on --frames; grasp: suction target selection '
+                       'time per strategy')
     bench.add_argument('--methods', type=_split_list, default=['mo-ransac'],
                        help='comma-separated method names')
     bench.add_argument('--frames', type=Path, default=None,
@@ -99,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     grasp = sub.add_parser('grasp', help='a suction target for a frame, or a JSON-lines '
                            'service of them (--serve)')
-    grasp.add_argument('frame', nargs='?', type=Path, default=None, help='frame .npz file')
+    grasp.add_argument('frame', nargs='?', type=Path, default=None,
+                       help='frame .npz file, NNNN-color.png of a PNG pair, or a folder of '
+                       'frames (one JSON line each)')
     grasp.add_argument('--serve', action='store_true',
                        help='answer JSON lines {"frame": PATH} from stdin on stdout')
     grasp.add_argument('--method', choices=METHODS, default='mo-ransac')

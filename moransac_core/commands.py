@@ -15,7 +15,9 @@ from moransac_core.pipeline import FrameResult, PipelineConfig, segment_frame
 # The method `make demo` uses when none is named: the best one this build can run, by the
 # synthetic benchmark in docs/BENCHMARKS.md.
 DEMO_METHOD_PREFERENCE = ('mo-ransac', 'o3d-patches', 'ops')
-DEMO_FRAMES = Path('data/lab_tabletop')
+DEMO_FRAMES = Path(__file__).resolve().parent / 'data' / 'lab_tabletop'
+"""The bundled lab frames (package data, with their MIT LICENSE; ``data/lab_tabletop`` in the
+checkout links here): the default of ``demo`` and ``bench``, from any working directory."""
 
 
 def _pipeline(args: argparse.Namespace) -> PipelineConfig:
@@ -40,29 +42,27 @@ def save_result(path: Path, result: FrameResult) -> None:
 
 
 def segment(args: argparse.Namespace) -> int:
-    """``moransac segment``: one output ``.npz`` per input frame, bad frames reported."""
-    from moransac_core.io.frames import load_frame
+    """``moransac segment``: ``DIR/<frame name>.npz`` per input frame, bad frames reported."""
+    from moransac_core.io.datasets import iter_frame_paths
     from moransac_core.methods import make_segmenter
     from moransac_core.visualize import overlay, save_png
 
     segmenter = make_segmenter(args.method, seed=args.sample_seed, weights_path=args.weights)
     config = _pipeline(args)
     failures = 0
-    for path in args.frames:
-        try:
-            frame = load_frame(path)
-        except FrameError as exc:
-            print(exc, file=sys.stderr)
+    for name, frame in iter_frame_paths(args.frames):
+        if isinstance(frame, FrameError):
+            print(frame, file=sys.stderr)
             failures += 1
             continue
         result = segment_frame(frame, segmenter, config)
-        out = args.out / path.name
+        out = args.out / f'{name}.npz'
         save_result(out, result)
         if args.overlay:
             save_png(out.with_suffix('.png'), overlay(frame.rgb, result.labels))
         if not args.quiet:
-            print(f'{path}: {result.planes.shape[0]} planes in {result.seconds * 1e3:.0f} ms '
-                  f'-> {out}')
+            print(f'{frame.name}: {result.planes.shape[0]} planes in '
+                  f'{result.seconds * 1e3:.0f} ms -> {out}')
     return 1 if failures else 0
 
 
@@ -134,13 +134,6 @@ def train_model(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_demo_frames() -> Path:
-    """The lab frames beside the working directory, else beside the source tree."""
-    if DEMO_FRAMES.is_dir():
-        return DEMO_FRAMES
-    return Path(__file__).resolve().parents[1] / DEMO_FRAMES
-
-
 def _first_available(preference: tuple[str, ...], args: argparse.Namespace):
     """The first method of ``preference`` that can run; the last one's error propagates."""
     from moransac_core.errors import MethodUnavailableError
@@ -161,7 +154,7 @@ def demo(args: argparse.Namespace) -> int:
     from moransac_core.quality import cluster_quality
     from moransac_core.visualize import overlay, save_png, side_by_side
 
-    frames_dir = args.frames or _default_demo_frames()
+    frames_dir = args.frames or DEMO_FRAMES
     preference = (args.method,) if args.method else DEMO_METHOD_PREFERENCE
     method, segmenter = _first_available(preference, args)
     config = _pipeline(args)
@@ -193,14 +186,20 @@ def demo(args: argparse.Namespace) -> int:
 
 
 def bench(args: argparse.Namespace) -> int:
-    """``moransac bench stages|merge|lab``: print a markdown table, optionally write JSON."""
+    """``moransac bench stages|merge|lab|grasp``: print a markdown table, optionally JSON."""
     from moransac_core import benchmarks
     from moransac_core.errors import ConfigError
     from moransac_core.io.datasets import iter_frames
-    from moransac_core.methods import make_segmenter
+    from moransac_core.methods import LEARNED_METHODS, make_segmenter
 
+    if not args.methods:
+        raise ConfigError('--methods is empty')
+    unmerged = [name for name in args.methods if name not in LEARNED_METHODS]
+    if args.what == 'merge' and unmerged:  # only MO-RANSAC and its ablation have a merge
+        raise ConfigError(f'{", ".join(unmerged)}: no merge stage to time; bench merge '
+                          f'--methods takes {", ".join(LEARNED_METHODS)}')
     frames, failures = [], 0
-    for _, frame in iter_frames(args.frames or _default_demo_frames()):
+    for _, frame in iter_frames(args.frames or DEMO_FRAMES):
         if isinstance(frame, FrameError):
             print(frame, file=sys.stderr)
             failures += 1
@@ -225,8 +224,9 @@ def bench(args: argparse.Namespace) -> int:
             sizes = [int(size) for size in args.sizes]
         except ValueError as error:
             raise ConfigError(f'--sizes must be integers, got {args.sizes}') from error
-        rows = benchmarks.merge_scaling(frames[0], sizes, lambda: make(args.methods[0]),
-                                        args.repeats)
+        rows = [{'method': name, **row} for name in args.methods
+                for row in benchmarks.merge_scaling(frames[0], sizes,
+                                                    lambda name=name: make(name), args.repeats)]
     elif args.what == 'grasp':
         rows = benchmarks.grasp_times(frames, {name: make(name) for name in args.methods},
                                       config, args.repeats)
@@ -291,7 +291,12 @@ def write_demo_summary(out: Path, method: str, frames_dir: Path, rows: list[dict
 
 
 def grasp(args: argparse.Namespace) -> int:
-    """``moransac grasp``: one JSON answer for FRAME, or a JSON-lines service (--serve)."""
+    """
+    ``moransac grasp``: one JSON answer for FRAME, or a JSON-lines service (--serve).
+
+    FRAME is an ``.npz``, one half of a PNG pair or a folder (see ``iter_frame_paths``); a
+    folder of several frames gives one answer a line, each with its ``frame`` name.
+    """
     import logging
     import os
 
@@ -302,11 +307,18 @@ def grasp(args: argparse.Namespace) -> int:
         raise ConfigError('give either a FRAME file or --serve')
     config = GraspConfig(strategy=args.strategy, cup_radius_m=args.cup_radius_m)
     if not args.serve:
+        from moransac_core.io.datasets import iter_frame_paths
+
         service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
                                weights_path=args.weights)
-        reply = service.grasp_path(args.frame)
-        print(json.dumps(reply))
-        return 0 if reply['ok'] else 1
+        single = not args.frame.is_dir()
+        failures = 0
+        for name, frame in iter_frame_paths([args.frame]):
+            reply = ({'ok': False, 'reason': str(frame)} if isinstance(frame, FrameError)
+                     else service.grasp_frame(frame))
+            print(json.dumps(reply if single else {'frame': name, **reply}))
+            failures += not reply['ok']
+        return 1 if failures else 0
     # Answers own the real stdout; anything else written there (a library's print, a native
     # warning) goes to stderr instead, so the protocol stays one JSON object a line.
     answers = os.fdopen(os.dup(sys.stdout.fileno()), 'w', buffering=1)

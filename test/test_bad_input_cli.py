@@ -91,7 +91,9 @@ def test_segment_batch_reports_each_bad_item_and_goes_on(files: dict) -> None:
                        '--out', str(out), '--quiet')
     assert code == 1 and 'Traceback' not in err
     lines = err.strip().splitlines()
-    assert any(str(files['folder']) in line and 'is a directory' in line for line in lines)
+    # A folder is read as a dataset (PNG pairs, .npz files): this empty one has no layout.
+    assert any(str(files['folder']) in line and 'no recognised layout' in line
+               for line in lines)
     assert any(str(files['truncated']) in line and 'not a readable' in line for line in lines)
     assert (out / 'good.npz').is_file()
 

@@ -48,7 +48,7 @@ def one_line(exc: pytest.ExceptionInfo, *names: str) -> str:
     ({'K': K.astype(np.complex128)}, 'K must be a numeric .*complex'),
     ({'depth': np.full((H, W), 60000, np.uint16), 'depth_scale': np.asarray(1e38)},
      'overflows float32'),
-    ({'depth': np.full((H, W), 1e300)}, 'infinite values'),
+    ({'depth': np.full((H, W), 1e300)}, 'beyond float32'),
     ({'depth': np.full((H, W), 3e38, np.float32)}, 'beyond 1000 m'),
     ({'depth': np.full((H, W), 5000, np.uint16), 'depth_scale': np.asarray(1.0)},
      r'wrong units or depth_scale\?'),
@@ -68,11 +68,13 @@ def test_negative_integer_depth_is_invalid_not_negative_metres() -> None:
     assert (frame.depth_m[0] == 0).all() and (frame.depth_m[1:] > 0.69).all()
 
 
-def test_validate_frame_refuses_infinite_depth_built_in_memory() -> None:
+def test_validate_frame_counts_infinite_depth_as_invalid() -> None:
     depth = np.ones((H, W), np.float32)
-    depth[1, 1] = np.inf
-    with pytest.raises(FrameError, match='infinite'):
-        validate_frame(Frame(rgb=np.zeros((H, W, 3), np.uint8), depth_m=depth, K=K, name='m'))
+    depth[1, 1] = np.inf  # an invalid pixel, as NaN: the frame is accepted
+    validate_frame(Frame(rgb=np.zeros((H, W, 3), np.uint8), depth_m=depth, K=K, name='m'))
+    with pytest.raises(FrameError, match='no valid pixel'):
+        validate_frame(Frame(rgb=np.zeros((H, W, 3), np.uint8),
+                             depth_m=np.full((H, W), np.inf, np.float32), K=K, name='m'))
 
 
 def test_directory_is_named_as_such(tmp_path: Path) -> None:
@@ -116,7 +118,8 @@ def test_unparsable_member_header_is_one_line(tmp_path: Path) -> None:
 def test_pickled_object_member_is_refused(tmp_path: Path) -> None:
     path = tmp_path / 'object.npz'
     np.savez(path, **arrays(), extra=np.array([{'code': 1}], dtype=object))
-    with pytest.raises(FrameError, match='Object arrays cannot be loaded') as caught:
+    with pytest.raises(FrameError, match=r'object \(pickled\) array, which is never loaded'
+                       ) as caught:
         load_frame(path)
     one_line(caught, str(path))
 

@@ -44,6 +44,20 @@ def test_rgbd_bag_round_trip(tmp_path: Path, storage: str) -> None:
     assert np.array_equal(info.k.reshape(3, 3), frame.K)
 
 
+def test_invalid_depth_pixels_are_written_as_zero(tmp_path: Path) -> None:
+    import dataclasses
+
+    frame = analytic_frame(height=30, width=40)
+    depth = frame.depth_m.copy()
+    depth[0, :4] = [np.inf, -np.inf, np.nan, -0.5]
+    write_rgbd_bag(tmp_path / 'bag', [dataclasses.replace(frame, depth_m=depth)])
+    with open_bag(tmp_path / 'bag') as bag:
+        message = next(iter(bag.messages([RgbdTopics().depth])))
+    mm = typestore().deserialize_cdr(message.data, message.msgtype).data.view('<u2')
+    assert mm.reshape(30, 40)[0, :4].tolist() == [0, 0, 0, 0]
+    assert np.array_equal(mm.reshape(30, 40)[1:], np.round(depth[1:] * 1000).astype(np.uint16))
+
+
 def test_recorded_qos_is_read(tmp_path: Path) -> None:
     path = tmp_path / 'qos'
     with BagWriter(path, 'mcap') as writer:

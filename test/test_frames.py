@@ -78,10 +78,12 @@ def test_wrong_shape(tmp_path: Path, key: str, value: np.ndarray, match: str) ->
     assert_frame_error(write(tmp_path, arrays), match)
 
 
-def test_infinite_depth_and_non_finite_intrinsics(tmp_path: Path) -> None:
+def test_infinite_depth_is_invalid_and_non_finite_intrinsics(tmp_path: Path) -> None:
     arrays = good_arrays()
-    arrays['depth'][2, 2] = np.inf
-    assert_frame_error(write(tmp_path, arrays, 'inf.npz'), 'infinite')
+    arrays['depth'][2, 2], arrays['depth'][3, 3] = np.inf, -np.inf
+    frame = load_frame(write(tmp_path, arrays, 'inf.npz'))  # an invalid pixel, as NaN and 0
+    assert frame.depth_m[2, 2] == 0.0 and frame.depth_m[3, 3] == 0.0
+    assert np.isfinite(frame.depth_m).all()
     arrays = good_arrays()
     arrays['K'][0, 2] = np.nan
     assert_frame_error(write(tmp_path, arrays, 'nan_k.npz'), 'finite')

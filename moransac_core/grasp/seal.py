@@ -163,11 +163,13 @@ def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
         residual = (under - mean) @ normal
         rms = float(np.sqrt(np.mean(residual ** 2)))
         if rms > config.max_footprint_rms_m:
-            last_problem = f'not flat under the cup (RMS {rms * 1e3:.1f} mm)'
+            last_problem = (f'not flat under the cup (RMS {rms * 1e3:.1f} mm, over '
+                            f'{config.max_footprint_rms_m * 1e3:g} mm)')
             continue
         step = _rim_step(uv[inside] - centre, residual, radius)
         if step > config.max_rim_step_m:
-            last_problem = f'a step under the rim ({step * 1e3:.1f} mm)'
+            last_problem = (f'a step under the rim ({step * 1e3:.1f} mm, over '
+                            f'{config.max_rim_step_m * 1e3:g} mm)')
             continue
         kept.append((mean, normal, float(clearance[tuple(cell_index)]), rms))
     if not kept:

@@ -116,9 +116,10 @@ def _eligible(clusters: ClusterSet, table: int, config: GraspConfig,
             reason = f'{_fmt_mm(heights[i])} above the table, under {_fmt_mm(config.min_height_m)}'
         elif cos_tilt[i] < max_tilt_cos(config):
             tilt = float(np.degrees(np.arccos(np.clip(cos_tilt[i], -1, 1))))
-            reason = f'tilted {tilt:.0f} deg from the table, over {config.max_tilt_deg:g}'
+            reason = f'tilted {tilt:.0f} deg from the table, over {config.max_tilt_deg:g} deg'
         elif clusters.rms[i] > config.max_plane_rms_m:
-            reason = f'not planar (RMS {clusters.rms[i] * 1e3:.1f} mm)'
+            reason = (f'not planar (RMS {clusters.rms[i] * 1e3:.1f} mm, over '
+                      f'{config.max_plane_rms_m * 1e3:g} mm)')
         elif clusters.extents[i].min() < 2 * config.cup_radius_m:
             a, b = clusters.extents[i]
             reason = (f'smaller than the cup ({_fmt_mm(a)} x {_fmt_mm(b)} for a '
@@ -179,7 +180,8 @@ def _seal_candidates(xyz: np.ndarray, labels: np.ndarray, clusters: ClusterSet,
         ok = cos_tilt >= max_tilt_cos(config)
         if not ok.any():
             skipped.append(SkippedCluster(int(clusters.labels[i]),
-                                          'every cup spot tilted too far from the table'))
+                                          'every cup spot tilted from the table over '
+                                          f'{config.max_tilt_deg:g} deg'))
             continue
         parts.append(GraspCandidates(score[ok], spots.point[ok], -spots.normal[ok],
                                      np.full(int(ok.sum()), clusters.labels[i], np.int64)))

@@ -2,6 +2,7 @@
 
 from moransac_core.io.datasets import (
     detect_layout,
+    iter_frame_paths,
     iter_frames,
     load_ocid_frame,
     load_osd_frame,
@@ -14,6 +15,7 @@ from moransac_core.io.frames import Frame, load_frame, save_frame, validate_fram
 __all__ = [
     'Frame',
     'detect_layout',
+    'iter_frame_paths',
     'iter_frames',
     'load_frame',
     'load_ocid_frame',

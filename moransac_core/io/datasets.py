@@ -36,6 +36,8 @@ override.
 
 Every reader raises :class:`~moransac_core.errors.FrameError` with one line naming the file;
 :func:`iter_frames` yields that error for the bad item and goes on with the rest.
+:func:`iter_frame_paths` reads the paths given to ``moransac segment`` and ``grasp``: frame
+files, single PNG pairs (either half) and folders in any of these layouts.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ import logging
 import re
 import struct
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +62,12 @@ __all__ = [
     'detect_layout',
     'intrinsics_from_organized_cloud',
     'intrinsics_from_pcd',
+    'iter_frame_paths',
     'iter_frames',
     'load_ocid_frame',
     'load_osd_frame',
     'load_png_pair',
+    'png_pair_of',
     'read_camera_params',
     'read_label_png',
     'save_label_png',
@@ -79,6 +83,7 @@ _IGNORE_PNG_VALUE = 65535
 _OCID_SUPPORT = {'floor': (1,), 'table': (1, 2)}
 _CAMERA_KEYS = ('img_width', 'img_height', 'fx', 'fy', 'x_offset', 'y_offset')
 _COLOR_SUFFIX, _DEPTH_SUFFIX = '-color.png', '-depth.png'
+_CAMERA_FILE = 'camera_params.json'
 _SIXTEEN_BIT_MODES = ('I;16', 'I;16L', 'I;16B', 'I;16N', 'I')
 _LABEL_MODES = ('L', 'P', *_SIXTEEN_BIT_MODES)
 _PIXEL_RMS_LIMIT = 0.5
@@ -301,6 +306,23 @@ def load_png_pair(
     return _frame(rgb, depth, depth_scale, K, name)
 
 
+def png_pair_of(path: str | Path) -> tuple[Path, Path, Path] | None:
+    """
+    The colour, depth and camera files of the PNG pair ``path`` is one half of, else None.
+
+    ``path`` names ``NNNN-color.png`` or ``NNNN-depth.png``; the camera file is
+    ``camera_params.json`` in the same folder. Nothing is read: missing files are named when
+    :func:`load_png_pair` opens them.
+    """
+    path = Path(path)
+    for suffix in (_COLOR_SUFFIX, _DEPTH_SUFFIX):
+        stem = path.name.removesuffix(suffix)
+        if stem != path.name and stem:
+            return (path.with_name(stem + _COLOR_SUFFIX), path.with_name(stem + _DEPTH_SUFFIX),
+                    path.with_name(_CAMERA_FILE))
+    return None
+
+
 def _optional_labels(path: Path) -> np.ndarray | None:
     return read_label_png(path) if path.is_file() else None
 
@@ -440,7 +462,7 @@ def _iter_npz(paths: list[Path], root: Path) -> Iterator[Item]:
 
 
 def _iter_png_pairs(root: Path) -> Iterator[Item]:
-    camera = root / 'camera_params.json'
+    camera = root / _CAMERA_FILE
     read_camera_params(camera)  # a bad camera file spoils every item: fail up front
     colours = _sorted(root.glob(f'*{_COLOR_SUFFIX}'))
 
@@ -476,6 +498,38 @@ def _iter_osd(root: Path, K: np.ndarray | None) -> Iterator[Item]:
         if K is None:  # one Kinect for the whole dataset: fit K to the first cloud
             K = _first_intrinsics(colour, root / 'pcd' / f'{colour.stem}.pcd')
         yield _attempt(colour.stem, lambda c=colour, K=K: load_osd_frame(c, K=K))
+
+
+def iter_frame_paths(paths: Iterable[str | Path]) -> Iterator[Item]:
+    """
+    Yield ``(name, frame)`` or ``(name, FrameError)`` for each of ``paths`` in turn.
+
+    What ``moransac segment`` and ``grasp`` accept: a frame file (``.npz``, read with
+    :func:`~moransac_core.io.frames.load_frame`, named by its stem; its ``Frame.name`` stays
+    the path); one half of a PNG pair (``NNNN-color.png`` or ``NNNN-depth.png`` with
+    ``camera_params.json`` beside it, named ``NNNN``; both halves give the frame once); a
+    folder in any layout :func:`iter_frames` reads, its items named as there. Nothing raises:
+    a bad path (an unrecognised folder, a PNG of no pair, a missing file) or a bad item is
+    yielded with its one-line error and the rest go on.
+    """
+    seen: set[Path] = set()
+    for path in map(Path, paths):
+        pair = png_pair_of(path) if path.suffix.lower() == '.png' else None
+        if pair is not None:
+            if pair[0] not in seen:
+                seen.add(pair[0])
+                yield _attempt(pair[0].name.removesuffix(_COLOR_SUFFIX),
+                               lambda pair=pair: load_png_pair(*pair))
+        elif path.is_dir():
+            try:
+                yield from iter_frames(path)
+            except FrameError as exc:  # no layout, or a bad camera_params.json
+                yield str(path), exc
+        else:
+            try:
+                yield path.stem, load_frame(path)
+            except FrameError as exc:
+                yield path.stem, exc
 
 
 def iter_frames(

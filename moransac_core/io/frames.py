@@ -4,7 +4,8 @@ The frame: one RGB-D image with intrinsics and optional ground truth, stored as 
 Keys of the file format:
 
 ``rgb``       (H, W, 3) uint8
-``depth``     (H, W) float32 metres (0 or NaN = invalid), or uint16 with ``depth_scale``
+``depth``     (H, W) float32 metres (0, negative, NaN or inf = invalid), or uint16 with
+              ``depth_scale``
 ``depth_scale`` scalar, metres per unit (uint16 depth only)
 ``K``         (3, 3) float64 pinhole intrinsics
 ``labels``    optional (H, W) int32 plane instances (0 = non-planar/unassigned, -1 = ignore)
@@ -62,12 +63,15 @@ def _depth_to_metres(depth: np.ndarray, scale: float | None, where: str) -> np.n
         return metres
     if not np.issubdtype(depth.dtype, np.floating):
         raise FrameError(f'{where}: depth dtype {depth.dtype} is neither float nor uint16')
+    finite = np.isfinite(depth)
     with np.errstate(over='ignore'):
-        depth = depth.astype(np.float32, copy=True)
-    if np.isinf(depth).any():
-        raise FrameError(f'{where}: depth contains infinite values (or values beyond float32)')
-    depth[~np.isfinite(depth) | (depth < 0)] = 0.0
-    return depth
+        metres = depth.astype(np.float32, copy=True)
+    if np.isinf(metres[finite]).any():  # finite float64 readings that float32 cannot hold
+        raise FrameError(f'{where}: depth has values beyond float32 (wrong units?)')
+    # Every non-finite reading (NaN, +-inf: a sensor's "no return") is an invalid pixel, as
+    # are negative ones; validate_frame still refuses a frame with no valid pixel left.
+    metres[~finite | (metres < 0)] = 0.0
+    return metres
 
 
 def validate_frame(frame: Frame, where: str | None = None) -> Frame:
@@ -90,11 +94,9 @@ def validate_frame(frame: Frame, where: str | None = None) -> Frame:
         determinant = abs(np.linalg.det(K))
     if K[0, 0] <= 0 or K[1, 1] <= 0 or determinant < 1e-9:
         raise FrameError(f'{where}: K is singular or has non-positive focal lengths')
-    if np.isinf(depth).any():
-        raise FrameError(f'{where}: depth contains infinite values')
-    valid = np.isfinite(depth) & (depth > 0)
+    valid = np.isfinite(depth) & (depth > 0)  # NaN, inf, 0 and negative depth: invalid pixels
     if not valid.any():
-        raise FrameError(f'{where}: depth has no valid pixel (all zero or NaN)')
+        raise FrameError(f'{where}: depth has no valid pixel (all zero, negative, NaN or inf)')
     deepest = float(depth[valid].max())
     if deepest > MAX_DEPTH_M:
         raise FrameError(f'{where}: depth up to {deepest:.3g} m is beyond {MAX_DEPTH_M:g} m '
@@ -168,16 +170,43 @@ def load_frame(path: str | Path) -> Frame:
     if not path.is_file():
         raise FrameError(f'{path}: no such file')
     try:
+        problem = _not_an_npz(path)
+        if problem:
+            raise FrameError(f'{path}: {problem}')
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
             raise FrameError(f'{path}: holds a single array, not a frame .npz archive')
         with data:
             arrays = {key: data[key] for key in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+    # RuntimeError: zipfile's answer to a damaged member header that reads as encrypted or as
+    # an unsupported compression (NotImplementedError is one).
+    except (OSError, ValueError, EOFError, RuntimeError, zipfile.BadZipFile, zlib.error) as exc:
+        if 'allow_pickle' in str(exc):  # numpy's text would suggest loading it unsafely
+            raise FrameError(f'{path}: holds an object (pickled) array, which is never loaded; '
+                             'a frame holds numeric arrays only') from exc
         raise FrameError(f'{path}: not a readable .npz file ({_first_line(exc)})') from exc
     except MemoryError as exc:  # a member header that claims an enormous shape
         raise FrameError(f'{path}: an array in the file is too large to load ({exc})') from exc
     return frame_from_arrays(arrays, str(path))
+
+
+# First bytes of what np.load reads without pickle: a zip archive (a member first, or the end
+# record of an empty one) and a .npy array. Anything else it would try to unpickle.
+_NUMPY_MAGIC = (b'PK\x03\x04', b'PK\x05\x06', b'\x93NUMPY')
+_IMAGE_MAGIC = {b'\x89PNG\r\n\x1a\n': 'PNG', b'\xff\xd8\xff': 'JPEG'}
+
+
+def _not_an_npz(path: Path) -> str | None:
+    """Why ``path`` cannot be a frame file, judged by its first bytes; None if it may be one."""
+    with path.open('rb') as handle:
+        head = handle.read(8)
+    if head.startswith(_NUMPY_MAGIC):
+        return None
+    for magic, kind in _IMAGE_MAGIC.items():
+        if head.startswith(magic):
+            return (f'a {kind} image, not an .npz frame file; pass an .npz frame, or the folder '
+                    'of a NNNN-color.png/NNNN-depth.png pair with its camera_params.json')
+    return 'not a readable .npz file (' + ('empty file)' if not head else 'not a zip archive)')
 
 
 def _first_line(exc: BaseException) -> str:
