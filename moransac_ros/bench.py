@@ -11,6 +11,9 @@ and listens to ``/moransac/clusters`` on the same clock.
   latency = arrival of the cloud with a frame's stamp - the moment its colour was published.
 * 30 Hz: frames at ``--rate`` Hz for ``--seconds``; dropped = frames sent - clouds out (the
   latest-frame slot keeps only the newest frame while the worker is busy).
+
+The results are one JSON object on stdout; dated progress lines go to stderr (``--quiet``
+silences them): the node start, each latency frame's cloud, the burst.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from moransac_core.bag import RgbdTopics
 from moransac_core.commands import DEMO_FRAMES
 from moransac_ros.conversions import numpy_to_image, stamp_to_ns
 from moransac_ros.demo import lab_frames
-from moransac_ros.harness import NodeProcess, Probe
+from moransac_ros.harness import NodeProcess, Probe, Progress, Received
 from moransac_ros.qos import input_qos
 
 CLUSTERS = '/moransac/clusters'
@@ -107,36 +110,54 @@ def machine() -> str:
     return f'{model}, {os.cpu_count()} cores, load average {load} at the end'
 
 
-def run(args: argparse.Namespace) -> dict:
+def run(args: argparse.Namespace, progress: Progress | None = None) -> dict:
     """Both measurements; returns the results as a dict."""
+    progress = progress or Progress()
     domain = int(os.environ.get('ROS_DOMAIN_ID', 10 + os.getpid() % 90))
     params = {'method': args.method, 'pipeline.num_points': args.num_points}
     if args.image_depth is not None:
         topics = RgbdTopics()
         params.update({f'qos_overrides.{t}.subscription.depth': args.image_depth
                        for t in (topics.color, topics.depth)})
-    with Probe({CLUSTERS: PointCloud2}, domain, name='moransac_bench') as probe:
+    latency_phase = True
+    clouds = 0
+
+    def announce(topic: str, record: Received) -> None:
+        nonlocal clouds
+        clouds += 1
+        if latency_phase:
+            sent = feeder.sent.get(stamp_to_ns(record.msg.header.stamp))
+            took = f': {(record.arrived_s - sent) * 1e3:.0f} ms' if sent is not None else ''
+            progress(f'latency cloud {clouds}/{args.latency_frames}{took}')
+
+    with Probe({CLUSTERS: PointCloud2}, domain, name='moransac_bench',
+               on_message=announce) as probe:
         feeder = Feeder(probe)
+        progress(f'starting segmenter (method {args.method}, {args.num_points} points)...')
         segmenter = NodeProcess('segmenter', domain, params=params, log_dir=args.logs)
         try:
-            deadline = time.monotonic() + 120
-            while 'warmed up' not in segmenter.log:
-                if not segmenter.alive() or time.monotonic() > deadline:
-                    raise RuntimeError(f'segmenter did not start:\n{segmenter.log}')
-                probe.spin_for(0.2)
+            if not segmenter.wait_for_log('warmed up', 120, probe.spin_for):
+                raise RuntimeError(f'segmenter did not start:\n{segmenter.log}')
+            progress('segmenter warmed up; waiting for DDS discovery...')
             probe.spin_until(lambda: probe.node.count_subscribers(RgbdTopics().color) >= 1, 30)
             probe.spin_for(3.5)  # discovery both ways
+            progress(f'latency: {args.latency_frames} frames, one every '
+                     f'{args.latency_period:g} s...')
             _feed(probe, feeder, args.latency_frames, args.latency_period, 5.0)
+            latency_phase = False
             latency_stamps = set(feeder.sent)
             latencies = _latencies_ms(probe, feeder, latency_stamps)
             before = len(probe.received[CLUSTERS])
             sent_before = len(feeder.sent)
             frames = round(args.rate * args.seconds)
+            progress(f'burst: {frames} frames at {args.rate:g} Hz for {args.seconds:g} s...')
             _feed(probe, feeder, frames, 1.0 / args.rate, 8.0)
             burst = set(list(feeder.sent)[sent_before:])
             out = len(probe.received[CLUSTERS]) - before
             burst_latencies = _latencies_ms(probe, feeder, burst)
+            progress(f'burst: {out} clouds out of {frames} frames sent')
         finally:
+            progress('shutting down the segmenter')
             segmenter.stop()
     counts = [line for line in segmenter.log.splitlines() if 'frames paired' in line]
     result = {
@@ -171,8 +192,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='override the keep-last depth (1) of the image subscriptions')
     parser.add_argument('--json', type=Path)
     parser.add_argument('--logs', type=Path, default=Path('out/bench_ros'))
+    parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
     args = parser.parse_args(argv)
-    result = run(args)
+    result = run(args, Progress(quiet=args.quiet))
     text = json.dumps(result, indent=1)
     print(text)
     if args.json:

@@ -8,6 +8,8 @@ Running the nodes as ``ros2 run`` would, and listening to them: shared by the DD
   SIGINT, returning its exit status and log.
 * :class:`Probe` is an in-process node on its own context and domain that records every
   message of the topics it is given, with the time it arrived.
+* :class:`Progress` prints the long tools' dated progress lines (``[  12.3 s] ...``) on
+  stderr, so that what they print on stdout stays machine-readable.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import rclpy
 from rclpy.context import Context
@@ -31,7 +33,7 @@ from rclpy.qos import QoSProfile
 
 from moransac_ros.qos import output_qos
 
-__all__ = ['NodeProcess', 'Probe', 'Received', 'executable', 'ros_args']
+__all__ = ['NodeProcess', 'Probe', 'Progress', 'Received', 'executable', 'ros_args']
 
 PACKAGE = 'moransac_ros'
 
@@ -102,6 +104,22 @@ class NodeProcess:
         """True while the process runs."""
         return self.process.poll() is None
 
+    def wait_for_log(self, text: str, timeout_s: float,
+                     pause: Callable[[float], None] = time.sleep) -> bool:
+        """
+        Wait until the log contains ``text``; False when the process exits or ``timeout_s``
+        passes first.
+
+        ``pause(seconds)`` is called between looks: a probe's ``spin_for`` keeps its messages
+        flowing while it waits.
+        """
+        deadline = time.monotonic() + timeout_s
+        while text not in self.log:
+            if not self.alive() or time.monotonic() > deadline:
+                return False
+            pause(0.2)
+        return True
+
     def wait(self, timeout_s: float) -> int:
         """Wait for the process to exit on its own; return its exit status."""
         return self.process.wait(timeout=timeout_s)
@@ -138,7 +156,8 @@ class Probe:
     """
     A listener node on its own context in ``domain_id``: ``topics`` maps names to types.
 
-    Call :meth:`spin_until` to receive; :attr:`received` holds every message per topic.
+    Call :meth:`spin_until` to receive; :attr:`received` holds every message per topic, and
+    ``on_message(topic, received)``, when given, is called as each one arrives (in the spin).
     """
 
     topics: Mapping[str, type]
@@ -146,6 +165,7 @@ class Probe:
     qos: QoSProfile = field(default_factory=lambda: output_qos(depth=50))
     name: str = 'moransac_probe'
     received: dict[str, list[Received]] = field(default_factory=dict)
+    on_message: Callable[[str, Received], None] | None = None
 
     def __post_init__(self) -> None:
         self._context = Context()
@@ -159,7 +179,10 @@ class Probe:
 
     def _recorder(self, topic: str) -> Callable[[Any], None]:
         def record(msg: Any) -> None:
-            self.received[topic].append(Received(msg, time.monotonic()))
+            received = Received(msg, time.monotonic())
+            self.received[topic].append(received)
+            if self.on_message is not None:
+                self.on_message(topic, received)
         return record
 
     def spin_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
@@ -188,3 +211,31 @@ class Probe:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Progress:
+    """
+    Dated progress lines of a long run: ``[  12.3 s] message``, the seconds since it began.
+
+    Lines go to ``stream`` (default: ``sys.stderr`` at the time of the call), flushed at once;
+    ``quiet`` silences them. ``clock`` (monotonic seconds) is replaceable for tests.
+    """
+
+    def __init__(self, quiet: bool = False, stream: TextIO | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.quiet = quiet
+        self._stream = stream
+        self._clock = clock
+        self._start_s = clock()
+
+    @property
+    def elapsed_s(self) -> float:
+        """Seconds since this object was made."""
+        return self._clock() - self._start_s
+
+    def __call__(self, message: str) -> None:
+        """Print ``message`` with the elapsed time (nothing when quiet)."""
+        if self.quiet:
+            return
+        stream = self._stream if self._stream is not None else sys.stderr
+        print(f'[{self.elapsed_s:6.1f} s] {message}', file=stream, flush=True)

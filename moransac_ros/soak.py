@@ -10,6 +10,9 @@ the ``replay`` node; the ``segmenter`` runs as its installed executable and repo
 the node's latency (receipt of the completing image to the clouds published), its resident
 memory and the images held unpaired, then the totals. Memory stays bounded, no queue grows
 and latency stays flat when the last windows look like the first.
+
+While it runs, dated progress lines go to stderr (``--quiet`` silences them): the bag, the
+node starts, one line per window as it ends; the table on stdout comes at the end.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from moransac_core.bag import write_rgbd_bag
 from moransac_core.commands import DEMO_FRAMES
 from moransac_ros.bench import machine
 from moransac_ros.demo import IMAGE_DEPTH_OVERRIDES, lab_frames
-from moransac_ros.harness import NodeProcess, Probe
+from moransac_ros.harness import NodeProcess, Probe, Progress, Received
 
 CLUSTERS = '/moransac/clusters'
 DIAGNOSTICS = '/diagnostics'
@@ -38,6 +41,27 @@ DISCOVERY_S = 3.5
 
 def _status(msg: DiagnosticArray) -> dict[str, float]:
     return {kv.key: float(kv.value) for kv in msg.status[0].values}
+
+
+def window_line(from_s: float, to_s: float, status: dict[str, float] | None,
+                previous: dict[str, float] | None, clouds: int) -> str:
+    """
+    One progress line for the window ``[from_s, to_s)``: the counts since ``previous`` (the
+    last status of the window before) up to ``status`` (this window's last, None if none came).
+    """
+    if status is None:
+        return f'window {from_s:g}-{to_s:g} s: no diagnostics yet, {clouds} clouds received'
+    base = previous or {}
+
+    def delta(key: str) -> int:
+        return int(status[key] - base.get(key, 0))
+
+    latency = status['latency_ms_median']  # 0: nothing segmented in the status's window
+    return (f'window {from_s:g}-{to_s:g} s: {delta("frames_paired")} paired, '
+            f'{delta("frames_segmented")} segmented, {delta("frames_dropped")} dropped, '
+            f'{clouds} clouds received, latency median '
+            f'{f"{latency:.0f} ms" if latency > 0 else "-"}, RSS {status["rss_mb"]:.0f} MiB, '
+            f'{status["images_pending"]:.0f} images pending')
 
 
 def windows(samples: list[tuple[float, dict[str, float]]], clouds: list[float],
@@ -71,36 +95,57 @@ def windows(samples: list[tuple[float, dict[str, float]]], clouds: list[float],
     return rows
 
 
-def run(args: argparse.Namespace) -> dict:
+def _soak(probe: Probe, clouds: list[float], seconds: float, window_s: float,
+          progress: Progress) -> float:
+    """Receive for ``seconds``, a progress line per window; return the monotonic start."""
+    start = time.monotonic()
+    previous: dict[str, float] | None = None
+    for from_s in np.arange(0.0, seconds, window_s):
+        to_s = min(from_s + window_s, seconds)
+        probe.spin_until(lambda to_s=to_s: time.monotonic() - start >= to_s, window_s + 1.0)
+        diagnostics: list[Received] = probe.received[DIAGNOSTICS]
+        status = _status(diagnostics[-1].msg) if diagnostics else None
+        inside = sum(start + from_s <= t < start + to_s for t in clouds)
+        progress(window_line(float(from_s), float(to_s), status, previous, inside))
+        previous = status
+    return start
+
+
+def run(args: argparse.Namespace, progress: Progress | None = None) -> dict:
     """Write the bag, run replay and segmenter, collect the figures."""
+    progress = progress or Progress()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     frames = [frame for _, frame in lab_frames(DEMO_FRAMES)]
     bag = out / f'lab_{args.rate:g}hz_bag'
     if not bag.exists():
+        progress(f'writing the bag {bag} ({len(frames)} frames at {args.rate:g} Hz)...')
         write_rgbd_bag(bag, frames, period_s=1.0 / args.rate)
     domain = int(os.environ.get('ROS_DOMAIN_ID', 10 + os.getpid() % 90))
     clouds: list[float] = []  # arrival times only: keeping 4 MB clouds would skew memory
     with Probe({DIAGNOSTICS: DiagnosticArray}, domain) as probe:
         probe.node.create_subscription(PointCloud2, CLUSTERS,
                                        lambda _: clouds.append(time.monotonic()), probe.qos)
+        progress(f'starting segmenter (method {args.method})...')
         segmenter = NodeProcess('segmenter', domain, log_dir=out / 'logs',
                                 params={'method': args.method, 'diagnostics_period_s': 1.0,
                                         **IMAGE_DEPTH_OVERRIDES})
         try:
-            deadline = time.monotonic() + 180
-            while 'warmed up' not in segmenter.log:
-                if not segmenter.alive() or time.monotonic() > deadline:
-                    raise RuntimeError(f'segmenter did not start:\n{segmenter.log}')
-                probe.spin_for(0.2)
+            if not segmenter.wait_for_log('warmed up', 180, probe.spin_for):
+                raise RuntimeError(f'segmenter did not start:\n{segmenter.log}')
+            progress(f'segmenter warmed up; starting replay in a loop, {DISCOVERY_S} s for DDS '
+                     'discovery...')
             replay = NodeProcess('replay', domain, log_dir=out / 'logs',
                                  params={'bag': bag, 'loop': True, 'delay': DISCOVERY_S})
             probe.spin_for(DISCOVERY_S)
-            start = time.monotonic()
-            probe.spin_for(args.seconds)
+            progress(f'soaking for {args.seconds:g} s at {args.rate:g} Hz, a line per '
+                     f'{args.window:g} s window')
+            start = _soak(probe, clouds, args.seconds, args.window, progress)
+            progress('stopping the replay; the last frame and one more status...')
             replay.stop()
             probe.spin_for(3.0)  # the last frame and one more status
         finally:
+            progress('shutting down the segmenter')
             segmenter.stop()
     samples = [(r.arrived_s, _status(r.msg)) for r in probe.received[DIAGNOSTICS]]
     rows = windows(samples, clouds, start, args.window)
@@ -152,8 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--window', type=float, default=20.0, help='reporting window, s')
     parser.add_argument('--out', type=Path, default=Path('out/soak'))
     parser.add_argument('--json', type=Path, default=None)
+    parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
     args = parser.parse_args(argv)
-    report = run(args)
+    report = run(args, Progress(quiet=args.quiet))
     print(markdown(report))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
