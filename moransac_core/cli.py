@@ -129,7 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_pipeline_options(parser: argparse.ArgumentParser) -> None:
+    from moransac_core.inference.config import MORansacConfig
     from moransac_core.pipeline import PipelineConfig
+    from moransac_core.precision import PRECISIONS
 
     defaults = PipelineConfig()
     parser.add_argument('--num-points', type=_positive_int, default=defaults.num_points,
@@ -138,6 +140,9 @@ def _add_pipeline_options(parser: argparse.ArgumentParser) -> None:
                         help='seed of the point sampling')
     parser.add_argument('--weights', type=Path, default=None,
                         help='DPC checkpoint for mo-ransac (default: the shipped weights)')
+    parser.add_argument('--precision', choices=PRECISIONS, default=MORansacConfig().precision,
+                        help="the DPC network's precision; auto: bf16 only where the CPU has "
+                        'native bf16 (AMX, AVX512_BF16) and it measures faster, else fp32')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
 
 

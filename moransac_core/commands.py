@@ -11,6 +11,7 @@ import numpy as np
 
 from moransac_core.errors import ConfigError, FrameError
 from moransac_core.pipeline import FrameResult, PipelineConfig, segment_frame
+from moransac_core.segmentation import PlaneSegmenter
 
 # The method `make demo` uses when none is named: the best one this build can run, by the
 # synthetic benchmark in docs/BENCHMARKS.md.
@@ -41,13 +42,36 @@ def save_result(path: Path, result: FrameResult) -> None:
                         seconds=np.float64(result.seconds))
 
 
+_PRECISIONS_SHOWN: set[tuple[str, str]] = set()
+
+
+def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
+    """
+    The segmenter ``name`` with the command line's seed, weights and precision.
+
+    A learned method's network precision (``--precision auto`` resolves it by the CPU) is
+    printed once on stderr unless ``--quiet``.
+    """
+    from moransac_core.methods import make_segmenter
+
+    segmenter = make_segmenter(name, seed=args.sample_seed, weights_path=args.weights,
+                               precision=args.precision)
+    choice = getattr(segmenter, 'precision', None)
+    if choice is not None and not args.quiet:
+        line = (choice.requested, f'network precision {choice.precision} '
+                f'(--precision {choice.requested}): {choice.reason}')
+        if line not in _PRECISIONS_SHOWN:
+            _PRECISIONS_SHOWN.add(line)
+            print(line[1], file=sys.stderr)
+    return segmenter
+
+
 def segment(args: argparse.Namespace) -> int:
     """``moransac segment``: ``DIR/<frame name>.npz`` per input frame, bad frames reported."""
     from moransac_core.io.datasets import iter_frame_paths
-    from moransac_core.methods import make_segmenter
     from moransac_core.visualize import overlay, save_png
 
-    segmenter = make_segmenter(args.method, seed=args.sample_seed, weights_path=args.weights)
+    segmenter = make_method(args, args.method)
     config = _pipeline(args)
     failures = 0
     for name, frame in iter_frame_paths(args.frames):
@@ -91,14 +115,13 @@ def evaluate(args: argparse.Namespace) -> int:
         plot_voxel_sweep,
         report_from_json,
     )
-    from moransac_core.methods import METHODS, make_segmenter
+    from moransac_core.methods import METHODS
 
     names = args.methods or list(METHODS)
     segmenters = {}
     for name in names:
         try:
-            segmenters[name] = make_segmenter(name, seed=args.sample_seed,
-                                              weights_path=args.weights)
+            segmenters[name] = make_method(args, name)
         except MethodUnavailableError as exc:
             if args.methods:
                 raise
@@ -137,15 +160,14 @@ def train_model(args: argparse.Namespace) -> int:
 def _first_available(preference: tuple[str, ...], args: argparse.Namespace):
     """The first method of ``preference`` that can run; the last one's error propagates."""
     from moransac_core.errors import MethodUnavailableError
-    from moransac_core.methods import make_segmenter
 
     for name in preference[:-1]:
         try:
-            return name, make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
+            return name, make_method(args, name)
         except MethodUnavailableError:
             continue
     name = preference[-1]
-    return name, make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
+    return name, make_method(args, name)
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -190,7 +212,7 @@ def bench(args: argparse.Namespace) -> int:
     from moransac_core import benchmarks
     from moransac_core.errors import ConfigError
     from moransac_core.io.datasets import iter_frames
-    from moransac_core.methods import LEARNED_METHODS, make_segmenter
+    from moransac_core.methods import LEARNED_METHODS
 
     if not args.methods:
         raise ConfigError('--methods is empty')
@@ -213,7 +235,7 @@ def bench(args: argparse.Namespace) -> int:
     config = _pipeline(args)
 
     def make(name: str):
-        return make_segmenter(name, seed=args.sample_seed, weights_path=args.weights)
+        return make_method(args, name)
 
     if args.what == 'stages':
         rows = [{'method': name, **benchmarks.stage_times(frames, make(name), config,
@@ -310,7 +332,7 @@ def grasp(args: argparse.Namespace) -> int:
         from moransac_core.io.datasets import iter_frame_paths
 
         service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
-                               weights_path=args.weights)
+                               weights_path=args.weights, precision=args.precision)
         single = not args.frame.is_dir()
         failures = 0
         for name, frame in iter_frame_paths([args.frame]):
@@ -327,7 +349,7 @@ def grasp(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         stream=sys.stderr, format='moransac grasp: %(message)s')
     service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
-                           weights_path=args.weights)
+                           weights_path=args.weights, precision=args.precision)
     logging.getLogger(__name__).info('serving %s (%s); one JSON line per request',
                                      args.method, args.strategy)
     answered = serve(service, sys.stdin, answers.write)

@@ -39,13 +39,14 @@ class GraspService:
 
     def __init__(self, method: str, config: GraspConfig | None = None,
                  pipeline: PipelineConfig | None = None, seed: int = 0,
-                 weights_path: str | Path | None = None) -> None:
+                 weights_path: str | Path | None = None, precision: str = 'auto') -> None:
         from moransac_core.methods import make_segmenter
 
         self.method = method
         self.config = config if config is not None else GraspConfig()
         self.pipeline = pipeline if pipeline is not None else PipelineConfig()
-        self.segmenter = make_segmenter(method, seed=seed, weights_path=weights_path)
+        self.segmenter = make_segmenter(method, seed=seed, weights_path=weights_path,
+                                        precision=precision)
 
     def grasp_frame(self, frame: Frame) -> dict[str, Any]:
         """The answer for one loaded frame."""
