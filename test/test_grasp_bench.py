@@ -9,6 +9,7 @@ from moransac_core.errors import ConfigError
 from moransac_core.grasp_bench.cup import REASONS, CupConfig, SealJudge, judge_seal
 from moransac_core.grasp_bench.normal_std import (
     NormalStdConfig,
+    _scaled_window,
     organised_points,
     pick_normal_std,
     window_normals,
@@ -283,19 +284,28 @@ def test_window_normals_match_a_naive_pca():
         assert np.allclose(normals[v, u], n, atol=1e-6)
 
 
-def test_normal_std_picks_the_flat_centre_of_a_box_top():
+def test_normal_std_picks_the_flat_interior_of_a_box_top():
     scene = scene_from_objects([box(0.0, 0.0, (0.14, 0.12, 0.06))])
     T = look_at(np.array([0.02, -0.03, 0.55]), np.array([0.0, 0.0, 0.06]),
                 np.array([0.0, 1.0, 0.0]))
     frame = render_frame(scene, T, intrinsics(SMALL), np.random.default_rng(0), SMALL)
-    pick, reason, _ = pick_normal_std(frame, NormalStdConfig())
+    config = NormalStdConfig()
+    pick, reason, _ = pick_normal_std(frame, config)
     assert pick is not None, reason
+    # Noise-free depth: the score is 1 up to rounding wherever the std window of every pixel
+    # of the smoothing window holds only the top's normal, and at least 0.1 lower elsewhere.
+    # Rounding picks among those pixels, so the guarantee is that the pick's std + smooth
+    # reach (4 px, about 13 mm here: less than the cup radius, so not a seal) is all top.
+    fx = float(frame.K[0, 0])
+    reach = (_scaled_window(config.std_window_px, fx) // 2
+             + _scaled_window(config.smooth_window_px, fx) // 2)
     v, u = pick.pixel
-    assert frame.objects[v, u] == 1
-    top = scene.objects[0].segment_labels[4]
-    assert frame.labels[v, u] == top
+    around = frame.labels[max(v - reach, 0):v + reach + 1, max(u - reach, 0):u + reach + 1]
+    assert around.shape == (2 * reach + 1, 2 * reach + 1)
+    assert (around == scene.objects[0].segment_labels[4]).all()
     point_world = T[:3, :3] @ pick.point + T[:3, 3]
-    assert max(abs(point_world[0]) / 0.07, abs(point_world[1]) / 0.06) < 0.6  # not near an edge
+    assert abs(point_world[0]) < 0.07 and abs(point_world[1]) < 0.06
+    assert point_world[2] == pytest.approx(0.06, abs=1e-3)
     normal_world = T[:3, :3] @ pick.normal
     assert normal_world[2] > np.cos(np.deg2rad(5.0))
 

@@ -327,8 +327,12 @@ def test_loss_of_a_fixed_batch_falls_when_overfitting() -> None:
     model = DPCNet(config.model).train()
     optimizer = make_optimizer(model, config.optim)
     losses = [training_step(model, optimizer, batch, config, torch.device('cpu')).loss
-              for _ in range(30)]
-    assert np.mean(losses[-5:]) < 0.92 * np.mean(losses[:3]), losses
+              for _ in range(80)]
+    # The pseudo-labels follow the votes, so single steps jump by about 5 %. Over 80 steps
+    # the mean of the last ten fell 13 to 40 % below the first three under six init seeds,
+    # one or two threads and AVX-512, AVX2 or scalar kernels (MKL, oneDNN, ATen); a model
+    # that does not learn keeps its first loss. 5 % is under half the smallest drop seen.
+    assert np.mean(losses[-10:]) < 0.95 * np.mean(losses[:3]), losses
 
 
 def test_resume_continues_the_step_count_and_reproduces_the_next_loss(tmp_path: Path) -> None:
