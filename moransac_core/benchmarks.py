@@ -52,6 +52,31 @@ def stage_times(frames: Sequence[Frame], segmenter: PlaneSegmenter,
     return {key: _median_ms(values) for key, values in rows.items()}
 
 
+def precision_times(segmenter: PlaneSegmenter, sizes: Sequence[int],
+                    repeats: int = 3) -> list[dict[str, object]]:
+    """
+    One DPC forward pass in fp32 and in bf16 at each of ``sizes`` points, median ms.
+
+    A size below the network's ``min_points`` is raised to it (the row's ``points``).
+    ``segmenter`` is a learned method (:class:`~moransac_core.inference.MORansacSegmenter`);
+    each row also says what ``precision: auto`` chose for it and why.
+    """
+    if not hasattr(segmenter, 'forward_seconds'):
+        from moransac_core.errors import ConfigError
+
+        raise ConfigError(f'{segmenter.name}: no network to time in fp32 and bf16')
+    choice = segmenter.precision
+    rows: list[dict[str, object]] = []
+    for size in sizes:
+        fed, fp32_s, bf16_s = segmenter.forward_seconds(size, repeats)
+        rows.append({'points': fed, 'fp32_ms': round(fp32_s * 1e3, 1),
+                     'bf16_ms': round(bf16_s * 1e3, 1),
+                     'bf16_over_fp32': round(bf16_s / fp32_s, 2),
+                     'runs_in': choice.precision, 'requested': choice.requested,
+                     'why': choice.reason})
+    return rows
+
+
 def merge_scaling(frame: Frame, sizes: Sequence[int], make: Callable[[], PlaneSegmenter],
                   repeats: int = 3) -> list[dict[str, float]]:
     """

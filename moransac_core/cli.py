@@ -85,19 +85,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser('bench', help='benchmarks: stage times, merge scaling, real-frame '
                            'quality (docs/BENCHMARKS.md)')
-    bench.add_argument('what', choices=('stages', 'merge', 'lab', 'grasp'),
+    bench.add_argument('what', choices=('stages', 'merge', 'lab', 'grasp', 'precision'),
                        help='stages: median ms per stage; merge: merge time at --sizes points '
                        '(each --methods entry; mo-ransac, mo-ransac-depth, fps-postprocess); '
                        'lab: label-free quality on --frames; grasp: suction target selection '
-                       'time per strategy')
+                       'time per strategy; precision: one network pass in fp32 and bf16 at '
+                       '--sizes points, and what --precision chose')
     bench.add_argument('--methods', type=_split_list, default=['mo-ransac'],
                        help='comma-separated method names')
     bench.add_argument('--frames', type=Path, default=None,
                        help='frame folder (default: the bundled lab frames)')
     bench.add_argument('--limit', type=_positive_int, default=None, help='use the first N frames')
     bench.add_argument('--repeats', type=_positive_int, default=3, help='timed runs per frame')
-    bench.add_argument('--sizes', type=_split_list, default=['8192', '32768', '131072'],
-                       help='point counts of `bench merge`')
+    bench.add_argument('--sizes', type=_split_list, default=None,
+                       help='point counts of `bench merge` (default 8192,32768,131072) and '
+                       '`bench precision` (default 4096,11000,32768: a part of a 32k cloud '
+                       'is about 11000)')
     bench.add_argument('--json', type=Path, default=None, help='also write the rows as JSON')
     _add_pipeline_options(bench)
 

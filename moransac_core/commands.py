@@ -207,6 +207,18 @@ def demo(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def _sizes(args: argparse.Namespace, default: list[str]) -> list[int]:
+    """``--sizes`` as positive ints (``default`` when not given)."""
+    text = args.sizes if args.sizes is not None else default
+    try:
+        sizes = [int(size) for size in text]
+    except ValueError as error:
+        raise ConfigError(f'--sizes must be integers, got {text}') from error
+    if not sizes or min(sizes) < 1:
+        raise ConfigError(f'--sizes must be positive integers, got {text}')
+    return sizes
+
+
 def bench(args: argparse.Namespace) -> int:
     """``moransac bench stages|merge|lab|grasp``: print a markdown table, optionally JSON."""
     from moransac_core import benchmarks
@@ -220,6 +232,11 @@ def bench(args: argparse.Namespace) -> int:
     if args.what == 'merge' and unmerged:  # only MO-RANSAC and its ablation have a merge
         raise ConfigError(f'{", ".join(unmerged)}: no merge stage to time; bench merge '
                           f'--methods takes {", ".join(LEARNED_METHODS)}')
+    networked = [name for name in LEARNED_METHODS if name != 'fps-postprocess']
+    unnetworked = [name for name in args.methods if name not in networked]
+    if args.what == 'precision' and unnetworked:
+        raise ConfigError(f'{", ".join(unnetworked)}: no network to time; bench precision '
+                          f'--methods takes {", ".join(networked)}')
     frames, failures = [], 0
     for _, frame in iter_frames(args.frames or DEMO_FRAMES):
         if isinstance(frame, FrameError):
@@ -241,11 +258,12 @@ def bench(args: argparse.Namespace) -> int:
         rows = [{'method': name, **benchmarks.stage_times(frames, make(name), config,
                                                          args.repeats)}
                 for name in args.methods]
+    elif args.what == 'precision':
+        sizes = _sizes(args, ['4096', '11000', '32768'])
+        rows = [{'method': name, **row} for name in args.methods
+                for row in benchmarks.precision_times(make(name), sizes, args.repeats)]
     elif args.what == 'merge':
-        try:
-            sizes = [int(size) for size in args.sizes]
-        except ValueError as error:
-            raise ConfigError(f'--sizes must be integers, got {args.sizes}') from error
+        sizes = _sizes(args, ['8192', '32768', '131072'])
         rows = [{'method': name, **row} for name in args.methods
                 for row in benchmarks.merge_scaling(frames[0], sizes,
                                                     lambda name=name: make(name), args.repeats)]

@@ -86,3 +86,33 @@ def test_bench_grasp_times_each_strategy(tmp_path: Path, capsys) -> None:
         ('fps-postprocess', 'highest_centroid'), ('fps-postprocess', 'seal_aware')]
     assert all(r['with_target'] == 1.0 and 0 < r['ms'] <= r['ms_max'] for r in rows)
     assert '| seal_aware |' in capsys.readouterr().out
+
+
+def test_bench_precision_times_both_precisions_and_says_what_auto_chose(
+        tmp_path: Path, capsys) -> None:
+    frames = tmp_path / 'frames'
+    save_frame(frames / 'a.npz', analytic_frame())
+    out = tmp_path / 'precision.json'
+    assert main(['bench', 'precision', '--frames', str(frames), '--methods', 'mo-ransac',
+                 '--sizes', '10,3000', '--repeats', '1', '--precision', 'fp32',
+                 '--json', str(out)]) == 0
+    rows = json.loads(out.read_text())['rows']
+    minimum = MORansacSegmenter(MORansacConfig())._network.dpc.min_points
+    assert [row['points'] for row in rows] == [minimum, max(minimum, 3000)]
+    assert all(row['fp32_ms'] > 0 and row['bf16_ms'] > 0 for row in rows)
+    assert all(row['runs_in'] == 'fp32' and row['requested'] == 'fp32' for row in rows)
+    captured = capsys.readouterr()
+    assert '| bf16_ms |' in captured.out
+    assert 'network precision fp32 (--precision fp32)' in captured.err
+
+
+def test_bench_precision_and_merge_refuse_methods_without_the_stage(
+        tmp_path: Path, capsys) -> None:
+    frames = tmp_path / 'frames'
+    save_frame(frames / 'a.npz', analytic_frame())
+    assert main(['bench', 'precision', '--frames', str(frames), '--methods',
+                 'fps-postprocess']) == 2
+    assert 'fps-postprocess: no network to time' in capsys.readouterr().err
+    assert main(['bench', 'merge', '--frames', str(frames), '--methods', 'mo-ransac',
+                 '--sizes', '100,x']) == 2
+    assert '--sizes must be integers' in capsys.readouterr().err

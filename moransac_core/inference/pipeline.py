@@ -135,14 +135,17 @@ class _Network:
             cache_key=f'dpc{self.dpc.in_channels}')
         self.bf16 = self.precision.bf16
 
-    def _measure(self) -> tuple[float, float]:
-        """Seconds of one fp32 and one bf16 pass over a typical part (``auto``'s check)."""
+    def _measure(self, points: int = _MEASURE_POINTS, repeats: int = 3) -> tuple[float, float]:
+        """
+        Median seconds of one fp32 and one bf16 pass over a synthetic part of ``points``
+        points (``auto``'s check; :func:`~moransac_core.precision.measure_forward`).
+        """
         import torch
 
         from moransac_core.model import prepare_input
 
         rng = np.random.default_rng(0)
-        n = max(self.dpc.min_points, _MEASURE_POINTS)
+        n = max(self.dpc.min_points, points)
         xyz = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(0.6, 0.9, n)])
         extra = [rng.uniform(0, 1, (n, 3))] if self.dpc.use_rgb else []
         features = np.concatenate([xyz, *extra, np.tile([0.0, 0.0, -1.0], (n, 1))], axis=1)
@@ -153,7 +156,7 @@ class _Network:
             with self._threads(), torch.inference_mode(), autocast(self.device.type, bf16):
                 self.model(network_input, hierarchy)
 
-        return measure_forward(run)
+        return measure_forward(run, repeats)
 
     @contextmanager
     def _threads(self) -> Iterator[None]:
@@ -379,6 +382,19 @@ class MORansacSegmenter:
     def precision(self) -> PrecisionChoice | None:
         """The precision the network runs in and why (None without a network)."""
         return self._network.precision if self._network is not None else None
+
+    def forward_seconds(self, points: int, repeats: int = 3) -> tuple[int, float, float]:
+        """
+        Median seconds of one network pass over ``points`` points in fp32 and in bf16.
+
+        The pass ``precision: auto`` times at load (a synthetic part; the hierarchy is built
+        once, outside the timing). Returns the points actually fed (at least the network's
+        ``min_points``) and the two times. Raises ConfigError for ``fps-postprocess``.
+        """
+        if self._network is None:
+            raise ConfigError(f'{self.name} has no network to time')
+        fed = max(points, self._network.dpc.min_points)
+        return (fed, *self._network._measure(fed, repeats))
 
     @property
     def unit_m(self) -> float:
