@@ -3,12 +3,28 @@ emulator as a fixture body."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import numpy as np
 
 from moransac_core.io.frames import Frame
+
+
+def run_cli(*args: str) -> tuple[int, str, str]:
+    """(exit status, stderr, stdout) of ``moransac ARGS`` in this process; argparse errors
+    give status 2."""
+    from moransac_core.cli import main
+
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            status = main(list(args))
+        except SystemExit as exc:
+            status = exc.code
+    return status, err.getvalue(), out.getvalue()
 
 
 def analytic_frame(height: int = 120, width: int = 160) -> Frame:

@@ -6,30 +6,17 @@ file, 1 for a batch with bad items, never a traceback (see docs/BAD_INPUT.md).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from helpers import analytic_frame
+from helpers import run_cli as run
 
-from moransac_core.cli import main
 from moransac_core.io.frames import save_frame
 
 WEIGHTS = Path(__file__).resolve().parents[1] / 'moransac_core' / 'weights'
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    """(exit status, stderr, stdout) of ``moransac ARGS``; argparse errors give status 2."""
-    err, out = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        try:
-            status = main(list(args))
-        except SystemExit as exc:
-            status = exc.code
-    return status, err.getvalue(), out.getvalue()
 
 
 @pytest.fixture(scope='module')

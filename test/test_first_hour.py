@@ -7,8 +7,6 @@ PNG given where an ``.npz`` belongs named for what it is, inf depth read as an i
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import re
@@ -20,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import analytic_frame
+from helpers import run_cli as run
 
 import moransac_core
-from moransac_core.cli import main
 from moransac_core.commands import DEMO_FRAMES
 from moransac_core.errors import FrameError
 from moransac_core.grasp import GraspConfig, select_grasp
@@ -31,17 +29,6 @@ from moransac_core.io.frames import Frame, frame_from_arrays, load_frame, save_f
 
 ROOT = Path(__file__).resolve().parents[1]
 METHOD = 'o3d-patches'  # no weights, finds the lab frames' planes in about a second
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    """(exit status, stderr, stdout) of ``moransac ARGS`` in this process."""
-    err, out = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        try:
-            status = main(list(args))
-        except SystemExit as exc:
-            status = exc.code
-    return status, err.getvalue(), out.getvalue()
 
 
 @pytest.fixture
