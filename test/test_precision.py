@@ -144,7 +144,7 @@ def test_segmenter_auto_follows_the_capability_and_the_measurement(
     import moransac_core.inference.pipeline as pipeline
 
     monkeypatch.setattr(precision_module, 'native_bf16', lambda: (False, 'mocked: no bf16'))
-    monkeypatch.setattr(pipeline, 'measure_forward', lambda run: _never())
+    monkeypatch.setattr(pipeline, 'measure_forward', lambda run, repeats: _never())
     segmenter = MORansacSegmenter(MORansacConfig())
     assert segmenter.precision == PrecisionChoice('fp32', 'auto', 'mocked: no bf16')
 
@@ -152,7 +152,7 @@ def test_segmenter_auto_follows_the_capability_and_the_measurement(
     monkeypatch.setattr(precision_module, 'native_bf16', lambda: (True, 'mocked: amx_bf16'))
     timed = []
 
-    def fast_bf16(run: object) -> tuple[float, float]:
+    def fast_bf16(run: object, repeats: int) -> tuple[float, float]:
         timed.append(run)
         return 0.5, 0.2
 
@@ -161,7 +161,7 @@ def test_segmenter_auto_follows_the_capability_and_the_measurement(
     assert len(timed) == 1
 
     forget_resolved()
-    monkeypatch.setattr(pipeline, 'measure_forward', lambda run: (0.5, 2.0))
+    monkeypatch.setattr(pipeline, 'measure_forward', lambda run, repeats: (0.5, 2.0))
     assert MORansacSegmenter(MORansacConfig()).precision.precision == 'fp32'
 
 
