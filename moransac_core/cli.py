@@ -111,7 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
                        'frames (one JSON line each)')
     grasp.add_argument('--serve', action='store_true',
                        help='answer JSON lines {"frame": PATH} from stdin on stdout')
-    grasp.add_argument('--method', choices=METHODS, default='mo-ransac')
+    from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD
+
+    grasp.add_argument('--method', choices=(*METHODS, NORMAL_STD), default='mo-ransac',
+                       help=f"a plane method, or {NORMAL_STD} (SuctionNet-1Billion's "
+                       'training-free baseline: no segments, so no --strategy other than '
+                       'the default; cluster and height_m are null)')
     grasp.add_argument('--strategy', choices=STRATEGIES, default=GraspConfig().strategy)
     grasp.add_argument('--cup-radius-m', type=float, default=GraspConfig().cup_radius_m,
                        help='suction cup rim radius')

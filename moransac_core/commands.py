@@ -369,7 +369,8 @@ def grasp(args: argparse.Namespace) -> int:
     service = GraspService(args.method, config, _pipeline(args), seed=args.sample_seed,
                            weights_path=args.weights, precision=args.precision)
     logging.getLogger(__name__).info('serving %s (%s); one JSON line per request',
-                                     args.method, args.strategy)
+                                     args.method, service.config.strategy
+                                     if service.segmenter is not None else 'no strategy')
     answered = serve(service, sys.stdin, answers.write)
     answers.close()
     print(f'moransac grasp: answered {answered} requests', file=sys.stderr)

@@ -8,11 +8,12 @@ from pathlib import Path
 
 from moransac_core.cli import _positive_int, _split_list  # the command line's own types
 from moransac_core.errors import ConfigError
+from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD_METHOD
 
 __all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'NORMAL_STD', 'add_arguments', 'build_rows',
            'run']
 
-NORMAL_STD = 'suctionnet-normal-std'
+NORMAL_STD = NORMAL_STD_METHOD
 """SuctionNet-1Billion's training-free baseline (``normal_std.py``); it has no strategy."""
 
 GROUND_TRUTH = 'ground-truth'

@@ -38,8 +38,11 @@ import numpy as np
 from moransac_core.config_checks import fail, is_int
 from moransac_core.io.frames import Frame
 
-__all__ = ['REFERENCE_FX_PX', 'REGIONS', 'NormalStdConfig', 'NormalStdPick', 'NormalStdResult',
-           'normal_std_scores', 'pick_normal_std']
+__all__ = ['METHOD', 'REFERENCE_FX_PX', 'REGIONS', 'NormalStdConfig', 'NormalStdPick',
+           'NormalStdResult', 'normal_std_scores', 'pick_normal_std']
+
+METHOD = 'suctionnet-normal-std'
+"""The baseline's method name (``moransac grasp-bench --methods``, ``moransac grasp --method``)."""
 
 REFERENCE_FX_PX = 631.5
 """Focal length of the camera the original windows were tuned on (GraspNet Kinect, 1280x720)."""
