@@ -18,6 +18,13 @@ from moransac_core.pipeline import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.segmentation import PlaneSegmenter
 
 METRICS = ('voi', 'ri', 'sc')
+OBJECT_METRIC = 'object_purity_err'
+"""Per-frame key of :func:`~moransac_core.metrics.object_purity_error`, present only for
+frames that carry object ids (and absent from reports written before it existed)."""
+OBJECT_METRIC_NOTE = (
+    "obj purity err: share of clustered voxels whose cluster's majority object is another one "
+    '(the table counts as an object; - = no object ids in the frames, or an older report).'
+)
 
 
 @dataclass
@@ -25,8 +32,9 @@ class EvalReport:
     """
     Per-frame scores of every method.
 
-    ``scores[method][voxel]`` is a list of ``{'voi', 'ri', 'sc'}`` per frame and
-    ``seconds[method]`` the segmentation wall time per frame.
+    ``scores[method][voxel]`` is a list of ``{'voi', 'ri', 'sc'}`` per frame, plus
+    ``'object_purity_err'`` for frames with object ids, and ``seconds[method]`` the
+    segmentation wall time per frame.
     """
 
     methods: list[str]
@@ -37,10 +45,17 @@ class EvalReport:
     errors: list[str] = field(default_factory=list)
 
     def summary(self, method: str, voxel_m: float) -> dict[str, float]:
-        """Mean VOI, RI, SC and median ms/frame of ``method`` at ``voxel_m``."""
+        """
+        Mean VOI, RI, SC, object purity error and median ms/frame of ``method`` at ``voxel_m``.
+
+        The object purity error is the mean over the frames that have it; NaN when none has.
+        """
         rows = self.scores[method][voxel_m]
         out = {key: float(np.mean([row[key] for row in rows])) if rows else float('nan')
                for key in METRICS}
+        purity = [float(row[OBJECT_METRIC]) for row in rows
+                  if row.get(OBJECT_METRIC) is not None]
+        out[OBJECT_METRIC] = float(np.mean(purity)) if purity else float('nan')
         times = self.seconds[method]
         out['ms_per_frame'] = float(np.median(times) * 1e3) if times else float('nan')
         return out
@@ -51,12 +66,19 @@ class EvalReport:
             'frames': self.frames,
             'errors': self.errors,
             'voxels_m': self.voxels_m,
-            'summary': {str(v): {m: self.summary(m, v) for m in self.methods}
+            'summary': {str(v): {m: _json_summary(self.summary(m, v)) for m in self.methods}
                         for v in self.voxels_m},
             'per_frame': {m: {'seconds': self.seconds[m],
                               **{str(v): self.scores[m][v] for v in self.voxels_m}}
                           for m in self.methods},
         }
+
+
+def _json_summary(summary: dict[str, float]) -> dict[str, float | None]:
+    """``summary`` with a missing object purity error as null (JSON has no NaN)."""
+    if np.isnan(summary[OBJECT_METRIC]):
+        return {**summary, OBJECT_METRIC: None}
+    return summary
 
 
 def evaluate_methods(
@@ -71,7 +93,7 @@ def evaluate_methods(
     Run every segmenter on every frame and score it at every voxel size.
 
     A frame that failed to load or has no ``labels`` is recorded in ``errors``, reported on
-    stderr, and skipped.
+    stderr, and skipped. Frames with ``objects`` are also scored for object purity.
     """
     from tqdm import tqdm
 
@@ -99,7 +121,8 @@ def evaluate_methods(
             report.seconds[name].append(result.seconds)
             for voxel in voxels_m:
                 report.scores[name][voxel].append(
-                    evaluate_labels(result.labels, frame.labels, frame.depth_m, frame.K, voxel))
+                    evaluate_labels(result.labels, frame.labels, frame.depth_m, frame.K, voxel,
+                                    frame.objects))
             bar.update(1)
     bar.close()
     return report
@@ -111,7 +134,11 @@ def _report_error(report: EvalReport, message: str) -> None:
 
 
 def report_from_json(data: dict) -> EvalReport:
-    """Rebuild an :class:`EvalReport` from :meth:`EvalReport.to_json` output."""
+    """
+    Rebuild an :class:`EvalReport` from :meth:`EvalReport.to_json` output.
+
+    Reports written before the object purity error existed load as frames without it.
+    """
     try:
         voxels = [float(v) for v in data['voxels_m']]
         per_frame = data['per_frame']
@@ -147,24 +174,38 @@ def include_report(report: EvalReport, other: EvalReport, source: str) -> None:
 
 
 def markdown_table(report: EvalReport, voxel_m: float) -> str:
-    """Return the summary at ``voxel_m`` as a markdown table (best VOI/RI/SC in bold)."""
+    """
+    Return the summary at ``voxel_m`` as a markdown table (best of each metric in bold).
+
+    The ``obj purity err`` column is the object purity error (``-`` where no frame has object
+    ids), explained in a line under the table.
+    """
     summaries = {m: report.summary(m, voxel_m) for m in report.methods}
     best = {
         'voi': min(s['voi'] for s in summaries.values()),
         'ri': max(s['ri'] for s in summaries.values()),
         'sc': max(s['sc'] for s in summaries.values()),
     }
+    purity = [s[OBJECT_METRIC] for s in summaries.values() if not np.isnan(s[OBJECT_METRIC])]
+    best[OBJECT_METRIC] = min(purity) if purity else float('nan')
     lines = [
         f'Voxel {voxel_m * 1000:g} mm, {len(report.frames)} frames',
         '',
-        '| method | VOI ↓ | RI ↑ | SC ↑ | ms/frame |',
-        '|---|---:|---:|---:|---:|',
+        '| method | VOI ↓ | RI ↑ | SC ↑ | obj purity err ↓ | ms/frame |',
+        '|---|---:|---:|---:|---:|---:|',
     ]
     for method, s in summaries.items():
-        cells = [f'**{s[k]:.3f}**' if np.isclose(s[k], best[k]) else f'{s[k]:.3f}'
-                 for k in METRICS]
+        cells = [_cell(s[k], best[k]) for k in (*METRICS, OBJECT_METRIC)]
         lines.append(f'| {method} | ' + ' | '.join(cells) + f' | {s["ms_per_frame"]:.0f} |')
+    lines += ['', OBJECT_METRIC_NOTE]
     return '\n'.join(lines)
+
+
+def _cell(value: float, best: float) -> str:
+    """``value`` to 3 decimals, bold when it equals ``best``; ``-`` for NaN."""
+    if np.isnan(value):
+        return '-'
+    return f'**{value:.3f}**' if np.isclose(value, best) else f'{value:.3f}'
 
 
 def plot_voxel_sweep(report: EvalReport, path: Path) -> Path:

@@ -23,6 +23,11 @@ pixels (so SC can exceed 1 when depth has holes). Here both use the evaluated po
 ``evaluate_labels`` evaluates image labelings on voxels as the paper does (0.5 cm voxels): valid
 pixels are back-projected, each voxel takes the majority label of the prediction and of the
 ground truth separately, and the metrics are computed over voxels. Everything is O(N log N).
+
+``object_purity_error`` checks instead whether each predicted cluster stays on one physical
+object (synthetic frames carry object ids): the share of clustered points whose cluster's
+majority object is another one. ``evaluate_labels`` adds it, on the same voxels, when given an
+object-id image.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ __all__ = [
     'contingency_table',
     'evaluate_labels',
     'label_scores',
+    'object_purity_error',
     'rand_index',
     'segmentation_covering',
     'variation_of_information',
@@ -218,6 +224,41 @@ def label_scores(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
     return {'voi': _voi(table), 'ri': _rand(table), 'sc': _covering_sc(table)}
 
 
+def object_purity_error(pred: np.ndarray, objects: np.ndarray) -> float:
+    """
+    Return the share of clustered points whose cluster's majority object is another object.
+
+    Parameters
+    ----------
+    pred : (N,) integer cluster labels; points with a label > 0 are clustered (0 = unassigned
+        and negative labels are not clusters and are left out).
+    objects : (N,) integer object ids of the same points; a negative id is unknown and left
+        out. Every id >= 0 is an object, 0 included: in synthetic frames 0 is the table (with
+        the floor and the wall), and a cluster that spans the table and a box top is as wrong
+        as one spanning two boxes, so the table counts as one more object.
+
+    Returns
+    -------
+    ``wrong / total`` in [0, 1): ``total`` counts the clustered points with a known object id,
+    ``wrong`` those among them whose object differs from the majority object of their
+    cluster (ties do not change the count). 0 when every cluster lies on one object, and 0.0
+    when no point is clustered with a known object (no point sits in a wrong cluster). Lower
+    is better. O(N log N).
+
+    """
+    pred, objects = _as_labels(pred, 'pred'), _as_labels(objects, 'objects')
+    if pred.shape != objects.shape:
+        raise ValueError(f'pred {pred.shape} and objects {objects.shape} must have the same '
+                         'length')
+    keep = (pred > 0) & (objects >= 0)
+    if not keep.any():
+        return 0.0
+    table = _table(pred[keep], objects[keep])
+    majority = np.zeros(len(table.row_sum), np.int64)  # (P,) points on each majority object
+    np.maximum.at(majority, table.row, table.count)
+    return float(table.total - int(majority.sum())) / table.total
+
+
 def _voxel_ids(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     """Return (N,) int64 compact ids of the ``voxel_m`` cells (grid anchored at the origin)."""
     cell = np.floor(xyz.astype(np.float64) / voxel_m).astype(np.int64)  # (N, 3)
@@ -297,6 +338,7 @@ def evaluate_labels(
     depth_m: np.ndarray,
     K: np.ndarray,
     voxel_m: float = DEFAULT_VOXEL_M,
+    objects_image: np.ndarray | None = None,
 ) -> dict[str, float]:
     """
     Score a predicted plane labeling against ground truth on voxels, as in the paper.
@@ -309,12 +351,19 @@ def evaluate_labels(
     K : (3, 3) intrinsics used to back-project the valid pixels to the camera frame.
     voxel_m : voxel edge in metres (paper: 0.005; the voxel-size sweep varies it); 0 scores
         every valid pixel instead.
+    objects_image : optional (H, W) integer object ids (synthetic frames' ``objects``; 0 =
+        the table, floor and wall, negative = unknown).
 
     Returns
     -------
     ``{'voi': bits, 'ri': Rand index, 'sc': symmetric covering}`` over the occupied voxels,
     each voxel carrying the majority prediction and the majority ground-truth label of its
-    points (taken separately). Raises ValueError when no pixel is left to score.
+    points (taken separately). With ``objects_image`` also ``'object_purity_err'``:
+    :func:`object_purity_error` over the same voxels, each with the majority object id of
+    its points (voxels whose majority prediction is 0 or whose majority id is unknown are
+    left out); the votes are separate, so a voxel straddling two objects can pair a cluster
+    with the other object and a perfect labeling score a little above 0 (pixels: exactly 0).
+    Raises ValueError when no pixel is left to score.
 
     """
     _check_voxel_m(voxel_m)
@@ -322,7 +371,11 @@ def evaluate_labels(
     depth_m, K = np.asarray(depth_m), np.asarray(K, dtype=np.float64)
     if depth_m.ndim != 2:
         raise ValueError(f'depth_m must be (H, W), got shape {depth_m.shape}')
-    for name, image in (('pred_image', pred_image), ('gt_image', gt_image)):
+    images = [('pred_image', pred_image), ('gt_image', gt_image)]
+    if objects_image is not None:
+        objects_image = np.asarray(objects_image)
+        images.append(('objects_image', objects_image))
+    for name, image in images:
         if image.shape != depth_m.shape:
             raise ValueError(f'{name} shape {image.shape} does not match depth {depth_m.shape}')
     if K.shape != (3, 3):
@@ -334,5 +387,12 @@ def evaluate_labels(
     pred = _as_labels(pred_image.reshape(-1)[pixel_index], 'pred_image')
     gt = _as_labels(gt_image.reshape(-1)[pixel_index], 'gt_image')
     xyz = backproject(depth_m, K, pixel_index)
-    voxel_pred, voxel_gt = voxel_majority_labels(xyz, [pred, gt], voxel_m)
-    return label_scores(voxel_pred, voxel_gt)
+    if objects_image is None:
+        voxel_pred, voxel_gt = voxel_majority_labels(xyz, [pred, gt], voxel_m)
+        return label_scores(voxel_pred, voxel_gt)
+    objects = _as_labels(objects_image.reshape(-1)[pixel_index], 'objects_image')
+    voxel_pred, voxel_gt, voxel_objects = voxel_majority_labels(xyz, [pred, gt, objects],
+                                                                voxel_m)
+    scores = label_scores(voxel_pred, voxel_gt)
+    scores['object_purity_err'] = object_purity_error(voxel_pred, voxel_objects)
+    return scores

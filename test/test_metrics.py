@@ -21,6 +21,7 @@ from moransac_core.metrics import (
     contingency_table,
     evaluate_labels,
     label_scores,
+    object_purity_error,
     rand_index,
     segmentation_covering,
     variation_of_information,
@@ -84,10 +85,54 @@ def voxel_majority_naive(xyz: np.ndarray, labels: np.ndarray, voxel_m: float) ->
     return np.array(out)
 
 
+def object_purity_naive(pred: np.ndarray, objects: np.ndarray) -> float:
+    """Vote each cluster's objects with Counter; count the points outside its majority."""
+    votes: dict[int, Counter] = defaultdict(Counter)
+    for cluster, obj in zip(pred.tolist(), objects.tolist(), strict=True):
+        if cluster > 0 and obj >= 0:
+            votes[cluster][obj] += 1
+    total = sum(sum(counts.values()) for counts in votes.values())
+    wrong = sum(sum(counts.values()) - max(counts.values()) for counts in votes.values())
+    return wrong / total if total else 0.0
+
+
 labelings = st.integers(1, 60).flatmap(lambda n: st.tuples(
     st.lists(st.integers(-2, 6), min_size=n, max_size=n),
     st.lists(st.integers(0, 4), min_size=n, max_size=n),
 ))
+
+# --------------------------------------------------------------------------- object purity
+
+# Ten points; cluster 0 and -1 are no clusters, object -1 is unknown:
+#     pred    = [1, 1, 1,  1, 2, 2, 0, 0, 3, -1]
+#     objects = [5, 5, 0, -1, 7, 7, 5, 0, 0,  4]
+# cluster 1: known objects 5, 5, 0 -> majority 5, 1 point elsewhere (the table point)
+# cluster 2: 7, 7 -> 0 elsewhere;   cluster 3: 0 (the table alone) -> 0 elsewhere
+# clustered points with a known object: 3 + 2 + 1 = 6  ->  error = 1 / 6.
+def test_object_purity_hand_computed() -> None:
+    pred = np.array([1, 1, 1, 1, 2, 2, 0, 0, 3, -1])
+    objects = np.array([5, 5, 0, -1, 7, 7, 5, 0, 0, 4])
+    assert object_purity_error(pred, objects) == pytest.approx(1 / 6, abs=1e-12)
+    # The table (object 0) is an object: a cluster over the table and one box top is impure.
+    assert object_purity_error(np.array([1, 1, 1, 1]), np.array([0, 0, 0, 2])) == 0.25
+    # Clusters split inside one object are pure; nothing clustered is vacuously pure.
+    assert object_purity_error(np.array([1, 2, 3, 3]), np.array([4, 4, 4, 4])) == 0.0
+    assert object_purity_error(np.array([0, 0, -1]), np.array([1, 2, 3])) == 0.0
+    assert object_purity_error(np.array([1, 1]), np.array([-1, -1])) == 0.0
+    with pytest.raises(ValueError, match='same length'):
+        object_purity_error(np.array([1, 1]), np.array([1]))
+    with pytest.raises(ValueError, match='integer labels'):
+        object_purity_error(np.array([1.0]), np.array([1]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(labelings)
+def test_object_purity_equals_naive_twin(pair: tuple[list[int], list[int]]) -> None:
+    pred, gt = np.array(pair[0]), np.array(pair[1]) - 1  # object ids -1 (unknown) .. 3
+    value = object_purity_error(pred, gt)
+    assert value == pytest.approx(object_purity_naive(pred, gt), abs=1e-12)
+    assert 0.0 <= value < 1.0
+
 
 # --------------------------------------------------------------------------- hand-computed table
 
@@ -281,6 +326,33 @@ def test_evaluate_labels_on_hand_made_voxels() -> None:
     assert evaluate_labels(pred, gt, depth, K, voxel_m=0.0) == pytest.approx(
         label_scores(pred.ravel(), gt.ravel()))
     assert evaluate_labels(gt, gt, depth, K) == {'voi': 0.0, 'ri': 1.0, 'sc': 1.0}
+
+
+def test_evaluate_labels_object_purity_on_hand_made_voxels() -> None:
+    depth, K, gt = _plane_image()
+    pred = np.array([[5, 5, 6, 8],
+                     [5, 9, 6, 8],
+                     [5, 5, 5, 5],
+                     [5, 5, 5, 5]])
+    objects = np.array([[0, 0, 1, 1],
+                        [0, 0, 1, 1],
+                        [0, 0, 2, 2],
+                        [0, 0, 2, 2]])
+    # 2 cm voxels (the 2x2 blocks): pred 5, 6, 5, 5 with objects 0, 1, 0, 2. Cluster 5 holds
+    # objects 0, 0, 2 -> 1 of the 4 voxels is off its cluster's majority object.
+    scores = evaluate_labels(pred, gt, depth, K, 0.02, objects)
+    assert scores['object_purity_err'] == pytest.approx(1 / 4)
+    assert {k: scores[k] for k in ('voi', 'ri', 'sc')} == pytest.approx(
+        evaluate_labels(pred, gt, depth, K, 0.02))
+    # Pixels: cluster 5 has 11 pixels, 7 on object 0 and 4 on object 2; 6, 8, 9 are pure.
+    assert evaluate_labels(pred, gt, depth, K, 0.0, objects)['object_purity_err'] == (
+        pytest.approx(4 / 16))
+    # Invalid depth and ignored ground truth are left out here too.
+    depth[2:, 2:] = 0.0
+    assert evaluate_labels(pred, gt, depth, K, 0.0, objects)['object_purity_err'] == 0.0
+    assert evaluate_labels(gt, gt, depth, K, 0.02, objects)['object_purity_err'] == 0.0
+    with pytest.raises(ValueError, match='objects_image shape'):
+        evaluate_labels(pred, gt, depth, K, 0.02, objects[:3])
 
 
 def test_invalid_depth_and_ignored_gt_are_excluded() -> None:
