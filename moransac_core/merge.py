@@ -55,6 +55,14 @@ Both implementations here do the following, so that they give the same partition
 
 At the end no linked pair passes the test (for the links of the last stage).
 
+Boundary evidence
+-----------------
+``veto(clusters_a, clusters_b)``, when given, is asked about every pair that passes both
+tests, with the input cluster ids of the two groups; True forbids that merge (until either
+group changes). MO-RANSAC passes :meth:`~moransac_core.boundaries.BoundaryEvidence
+.separated`: free space on the depth image between the groups, and the colours of small
+groups. Both twins call it at the same point, so they still give one partition.
+
 Cost
 ----
 :func:`merge_clusters_naive` is Algorithm 2 literally: every test computes both fractions and
@@ -106,6 +114,9 @@ _BRUTE_FORCE_PAIRS = 1 << 14
 
 _FRACTION_CHUNK = 2048
 """Points per step of the early-exit plane-fraction test."""
+
+Veto = Callable[[np.ndarray, np.ndarray], bool]
+"""``veto(clusters_a, clusters_b)``: True forbids merging the two groups of input clusters."""
 
 
 @dataclass(frozen=True)
@@ -323,7 +334,8 @@ class _Groups:
     """Live groups: points, running sums, bounding boxes, the contracted graph, test cache."""
 
     def __init__(self, points: np.ndarray, labels: np.ndarray, planes: np.ndarray,
-                 config: MergeConfig) -> None:
+                 config: MergeConfig, veto: Veto | None = None) -> None:
+        self.veto = veto
         count = len(planes)
         inside = labels >= 0
         self.reference = points[inside].mean(axis=0) if inside.any() else np.zeros(3)
@@ -437,7 +449,9 @@ class _Groups:
                                       config.plane_distance_m, config.min_plane_fraction)
                     or _fraction_exceeds(self.points[second], self.planes[first],
                                          config.plane_distance_m, config.min_plane_fraction))
-        return on_plane and self._closer_than(a, b)
+        if not (on_plane and self._closer_than(a, b)):
+            return False
+        return self.veto is None or not self.veto(self.members[a], self.members[b])
 
     def _closer_than(self, a: int, b: int) -> bool:
         """
@@ -515,7 +529,8 @@ def _closer_than(points_a: np.ndarray, points_b: np.ndarray, gap: float) -> bool
 
 def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
                    config: MergeConfig | None = None,
-                   cluster_part: np.ndarray | None = None) -> MergeResult:
+                   cluster_part: np.ndarray | None = None,
+                   veto: Veto | None = None) -> MergeResult:
     """
     Merge clusters that lie on one plane (Algorithm 2), fast.
 
@@ -534,6 +549,11 @@ def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
     cluster_part : np.ndarray, optional
         (K,) int part of each cluster: merge within parts first, then across (the paper's
         two stages); None: one stage over all clusters.
+    veto : callable, optional
+        ``veto(clusters_a, clusters_b)`` with the input cluster ids of two groups that pass
+        both tests: True forbids their merge (boundary evidence,
+        :meth:`~moransac_core.boundaries.BoundaryEvidence.separated`). It must depend only
+        on the two sets of input clusters.
 
     Returns
     -------
@@ -543,7 +563,7 @@ def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
     """
     points, label, plane, config, part = _check(xyz, labels, planes, config, cluster_part)
     count = len(plane)
-    groups = _Groups(points, label, plane, config)
+    groups = _Groups(points, label, plane, config, veto)
     parent = np.arange(count)
     merged: dict[int, np.ndarray] = {}
 
@@ -578,7 +598,8 @@ def _naive_refit(points: np.ndarray) -> np.ndarray:
 
 def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
                          config: MergeConfig | None = None,
-                         cluster_part: np.ndarray | None = None) -> MergeResult:
+                         cluster_part: np.ndarray | None = None,
+                         veto: Veto | None = None) -> MergeResult:
     """
     Algorithm 2 literally, O(U K N^2): the brute-force twin of :func:`merge_clusters`.
 
@@ -589,6 +610,7 @@ def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray
     points, label, plane, config, part = _check(xyz, labels, planes, config, cluster_part)
     count = len(plane)
     members = {k: points[label == k] for k in range(count)}
+    clusters = {k: np.array([k]) for k in range(count)}
     eq = {k: plane[k].copy() for k in range(count)}
     live = {k for k in range(count) if len(members[k])}
 
@@ -628,11 +650,14 @@ def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray
         m_b = _fraction_on(members[b], eq[a], config.plane_distance_m)
         diff = members[a][:, None, :] - members[b][None, :, :]
         min_d = float(np.sqrt((diff ** 2).sum(axis=2)).min())
-        return min_d < config.max_gap_m and max(m_a, m_b) > config.min_plane_fraction
+        if not (min_d < config.max_gap_m and max(m_a, m_b) > config.min_plane_fraction):
+            return False
+        return veto is None or not veto(clusters[a], clusters[b])
 
     def merge(a: int, b: int) -> None:
         members[a] = np.concatenate([members[a], members[b]])
         members[b] = members[b][:0]
+        clusters[a] = np.concatenate([clusters[a], clusters[b]])
         live.discard(b)
         eq[a] = _naive_refit(members[a])
         for j in edges.pop(b):

@@ -13,6 +13,22 @@ from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
+class DepthImage:
+    """
+    A full-resolution depth image and its pinhole intrinsics.
+
+    Attributes
+    ----------
+    depth_m : (H, W) metres; 0 or non-finite = invalid.
+    K : (3, 3) intrinsics.
+
+    """
+
+    depth_m: np.ndarray
+    K: np.ndarray
+
+
+@dataclass(frozen=True)
 class Cloud:
     """
     A point cloud that remembers the image pixel of every point.
@@ -24,6 +40,8 @@ class Cloud:
     normals : (N, 3) float32 unit vectors facing the camera (``n . xyz <= 0``).
     pixel_index : (N,) int64 flat index ``v * W + u`` into the source image.
     image_shape : (H, W) of the source image.
+    source : The full-resolution depth and intrinsics the points came from, when known
+        (the merge's free-space test walks it); None for a cloud without an image.
 
     """
 
@@ -32,6 +50,7 @@ class Cloud:
     normals: np.ndarray
     pixel_index: np.ndarray
     image_shape: tuple[int, int]
+    source: DepthImage | None = None
 
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
@@ -40,7 +59,7 @@ class Cloud:
         """Return the points at ``index`` (int array or boolean mask) as a new cloud."""
         return Cloud(
             self.xyz[index], self.rgb[index], self.normals[index],
-            self.pixel_index[index], self.image_shape,
+            self.pixel_index[index], self.image_shape, self.source,
         )
 
     def features(self, use_rgb: bool = True) -> np.ndarray:
@@ -105,7 +124,8 @@ def rgbd_to_cloud(
     xyz = backproject(depth_m, K, valid)
     colours = rgb.reshape(-1, 3)[valid].astype(np.float32) / 255.0
     normals = estimate_normals(xyz, normals_knn)
-    return Cloud(xyz, colours, normals, valid.astype(np.int64), tuple(depth_m.shape[:2]))
+    return Cloud(xyz, colours, normals, valid.astype(np.int64), tuple(depth_m.shape[:2]),
+                 DepthImage(depth_m, np.asarray(K, dtype=np.float64)))
 
 
 def sample_cloud(

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from moransac_core.boundaries import BoundaryConfig
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.merge import MergeConfig
 from moransac_core.precision import PRECISIONS
@@ -60,6 +61,9 @@ class MORansacConfig:
     ransac_max_points : Hypotheses are scored on at most this many random points of a
         cluster; the inliers are then all its points near the plane found.
     merge : β, γ, δ and U of Algorithm 2 (:class:`~moransac_core.merge.MergeConfig`).
+    boundary : The boundary tests that may veto a merge: free space on the frame's depth
+        between the groups, and a colour difference between small groups
+        (:class:`~moransac_core.boundaries.BoundaryConfig`).
     min_cluster_points : Merged clusters with fewer points are dropped (label 0).
     reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take
         the cluster of their nearest kept neighbour within ``reassign_radius_m`` whose
@@ -92,6 +96,7 @@ class MORansacConfig:
     ransac_iterations: int = 50
     ransac_max_points: int = 128
     merge: MergeConfig = field(default_factory=MergeConfig)
+    boundary: BoundaryConfig = field(default_factory=BoundaryConfig)
     min_cluster_points: int = 50
     reassign_outliers: bool = True
     reassign_radius_m: float = 0.02
@@ -124,6 +129,8 @@ class MORansacConfig:
                 fail(self, name, 'a finite number > 0')
         if not isinstance(self.merge, MergeConfig):
             fail(self, 'merge', 'a MergeConfig')
+        if not isinstance(self.boundary, BoundaryConfig):
+            fail(self, 'boundary', 'a BoundaryConfig')
         if not isinstance(self.reassign_outliers, bool):
             fail(self, 'reassign_outliers', 'a bool')
         if self.precision not in PRECISIONS:

@@ -15,7 +15,10 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     batch (:func:`~moransac_core.ransac.ransac_planes_batched`).
 ``merge``
     Algorithm 2 on the clusters' inliers, within each part, then across parts
-    (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``).
+    (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``); a merge the two
+    tests allow is still vetoed where the boundary evidence finds free space between the
+    groups on the frame's depth image, or two small groups of different colour
+    (:mod:`moransac_core.boundaries`, ``MORansacConfig.boundary``).
 ``finish``
     Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
 
@@ -43,6 +46,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from moransac_core.boundaries import BoundaryEvidence
 from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import orient_towards_origin
@@ -458,7 +462,15 @@ class MORansacSegmenter:
             cfg.ransac_iterations, cfg.ransac_max_points, rng)
         lap('ransac')
         members = np.where(inliers, clusters.labels, -1)
-        merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=clusters.part)
+        veto = None
+        if cfg.boundary.enabled:
+            source = cloud.source
+            veto = BoundaryEvidence(
+                xyz, cloud.rgb, cloud.pixel_index, members, planes,
+                None if source is None else source.depth_m,
+                None if source is None else source.K, cfg.boundary).separated
+        merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=clusters.part,
+                                veto=veto)
         groups = merged.relabel(members)
         lap('merge')
         segmentation = finish(xyz, groups, merged.num_groups, cfg)

@@ -1,0 +1,193 @@
+"""
+Boundary evidence between two groups of clusters before the merge joins them.
+
+Algorithm 2 merges two groups when they are close and coplanar; it never asks whether the
+surface between them is continuous, so the tops of two boxes of one height merge across the
+gap between them, and rows of touching boxes become one cluster. :class:`BoundaryEvidence`
+answers that question for the merge (``merge_clusters(..., veto=evidence.separated)``) with
+two tests, each against the input clusters' own planes, never a refit that drifts:
+
+* **Free space** (needs the full-resolution depth, ``Cloud.source``): the closest point
+  pairs of the two groups are joined by a line in the image, and the valid pixels on it are
+  back-projected. A pixel more than ``free_space_tau_m`` *behind* both clusters' planes
+  (farther along its ray) is space seen through the surface: a gap between two objects. The
+  groups are separated when every walked pair crosses at least ``free_space_min_pixels``
+  such pixels. Pixels in front of the planes are occluders (an object lying across a table
+  cut in pieces) and invalid pixels are unknown; neither counts.
+* **Appearance** (touching objects of one height, whose gap is below a pixel): two groups of
+  fewer than ``colour_max_points`` points each are separated when their median CIELAB
+  colours differ by more than ``colour_delta_e`` (ΔE*ab). Large groups (tables) are exempt,
+  so that shading across a table never splits it.
+
+Both tests only ever veto a merge the geometric tests allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from moransac_core.config_checks import fail, is_int, is_number
+
+__all__ = ['BoundaryConfig', 'BoundaryEvidence', 'rgb_to_lab']
+
+_TREE_POINTS = 4096
+"""A group's points in the kd-tree of the closest-pair search are sampled down to this."""
+
+_QUERY_POINTS = 1024
+"""The other group's points that query it are sampled down to this."""
+
+
+@dataclass(frozen=True)
+class BoundaryConfig:
+    """
+    The boundary tests of the merge (lengths in metres).
+
+    Attributes
+    ----------
+    free_space : Veto a merge when the image line between the groups' closest points
+        crosses free space (needs the frame's depth image).
+    free_space_tau_m : A pixel is free space when it lies more than this behind both
+        clusters' planes.
+    free_space_min_pixels : Free-space pixels a line needs to count as crossing a gap.
+    free_space_pairs : Closest point pairs walked; all must cross a gap for a veto.
+    colour : Veto a merge of two small groups of different colour.
+    colour_delta_e : Median CIELAB colours further apart than this (ΔE*ab) differ.
+    colour_max_points : The colour test applies when both groups have fewer points.
+
+    """
+
+    free_space: bool = True
+    free_space_tau_m: float = 0.01
+    free_space_min_pixels: int = 2
+    free_space_pairs: int = 3
+    colour: bool = True
+    colour_delta_e: float = 8.0
+    colour_max_points: int = 4000
+
+    def __post_init__(self) -> None:
+        for name in ('free_space', 'colour'):
+            if not isinstance(getattr(self, name), bool):
+                fail(self, name, 'a bool')
+        for name in ('free_space_tau_m', 'colour_delta_e'):
+            if not (is_number(getattr(self, name)) and getattr(self, name) > 0):
+                fail(self, name, 'a finite number > 0')
+        for name in ('free_space_min_pixels', 'free_space_pairs', 'colour_max_points'):
+            if not (is_int(getattr(self, name)) and getattr(self, name) >= 1):
+                fail(self, name, 'an int >= 1')
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any test is on."""
+        return self.free_space or self.colour
+
+
+def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
+    """CIELAB (D65) of sRGB colours ``rgb`` (..., 3) in [0, 1]; returns (..., 3) float64."""
+    c = np.asarray(rgb, dtype=np.float64)
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    matrix = np.array([[0.4124564, 0.3575761, 0.1804375],
+                       [0.2126729, 0.7151522, 0.0721750],
+                       [0.0193339, 0.1191920, 0.9503041]])
+    xyz = linear @ matrix.T / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > (6 / 29) ** 3, np.cbrt(xyz), xyz / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.stack([116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]),
+                     200 * (f[..., 1] - f[..., 2])], axis=-1)
+
+
+class BoundaryEvidence:
+    """
+    The boundary tests on one cloud's clusters; :meth:`separated` is the merge's veto.
+
+    Parameters
+    ----------
+    xyz : (N, 3) points of the cloud, metres, camera frame.
+    rgb : (N, 3) their colours in [0, 1].
+    pixel_index : (N,) flat pixel ``v * W + u`` of each point.
+    labels : (N,) input cluster of each point in [0, K), -1 for none (the merge's labels).
+    planes : (K, 4) the input clusters' planes, normals facing the camera.
+    depth_m : (H, W) full-resolution depth (0 / non-finite = invalid), or None: no
+        free-space test.
+    K : (3, 3) intrinsics of ``depth_m``.
+    config : The tests' parameters.
+
+    """
+
+    def __init__(self, xyz: np.ndarray, rgb: np.ndarray, pixel_index: np.ndarray,
+                 labels: np.ndarray, planes: np.ndarray, depth_m: np.ndarray | None,
+                 K: np.ndarray | None, config: BoundaryConfig | None = None) -> None:
+        self.config = config if config is not None else BoundaryConfig()
+        self.xyz = np.asarray(xyz, dtype=np.float64)
+        self.planes = np.asarray(planes, dtype=np.float64)
+        labels = np.asarray(labels, np.int64)
+        self.labels = labels
+        inside = labels >= 0
+        order = np.flatnonzero(inside)[np.argsort(labels[inside], kind='stable')]
+        bounds = np.concatenate([[0], np.cumsum(np.bincount(labels[inside],
+                                                            minlength=len(planes)))])
+        self.members = [order[bounds[k]:bounds[k + 1]] for k in range(len(planes))]
+        self.lab = rgb_to_lab(np.asarray(rgb))
+        self.depth = None
+        if depth_m is not None and K is not None and self.config.free_space:
+            depth = np.asarray(depth_m, dtype=np.float64)
+            self.depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+            self.K = np.asarray(K, dtype=np.float64)
+            width = depth.shape[1]
+            self.v, self.u = np.divmod(np.asarray(pixel_index, np.int64), width)
+
+    def _points(self, clusters: np.ndarray) -> np.ndarray:
+        # Sorted: the same groups give the same points, whatever order they merged in.
+        return np.concatenate([self.members[int(k)] for k in np.sort(clusters)])
+
+    def separated(self, clusters_a: np.ndarray, clusters_b: np.ndarray) -> bool:
+        """
+        Whether a boundary lies between the groups of input clusters ``clusters_a`` and
+        ``clusters_b``: True vetoes their merge.
+        """
+        a, b = self._points(clusters_a), self._points(clusters_b)
+        if len(a) == 0 or len(b) == 0:
+            return False
+        config = self.config
+        if (config.colour and len(a) < config.colour_max_points
+                and len(b) < config.colour_max_points):
+            difference = np.median(self.lab[a], axis=0) - np.median(self.lab[b], axis=0)
+            if float(np.linalg.norm(difference)) > config.colour_delta_e:
+                return True
+        return self.depth is not None and self._free_space(a, b)
+
+    def _free_space(self, a: np.ndarray, b: np.ndarray) -> bool:
+        config = self.config
+        small, large = (a, b) if len(a) <= len(b) else (b, a)
+        rng = np.random.default_rng(len(small) * 7919 + len(large))
+        if len(large) > _TREE_POINTS:
+            large = large[rng.choice(len(large), _TREE_POINTS, replace=False)]
+        if len(small) > _QUERY_POINTS:
+            small = small[rng.choice(len(small), _QUERY_POINTS, replace=False)]
+        distance, nearest = cKDTree(self.xyz[large]).query(self.xyz[small], k=1)
+        pairs = np.argsort(distance, kind='stable')[:config.free_space_pairs]
+        return all(self._gap(int(small[i]), int(large[nearest[i]])) for i in pairs)
+
+    def _gap(self, p: int, q: int) -> bool:
+        """Whether the image line from point ``p`` to point ``q`` crosses free space."""
+        config = self.config
+        steps = int(max(abs(self.u[q] - self.u[p]), abs(self.v[q] - self.v[p])))
+        if steps < 2:
+            return False
+        t = np.arange(1, steps) / steps
+        u = np.rint(self.u[p] + t * (self.u[q] - self.u[p])).astype(np.int64)
+        v = np.rint(self.v[p] + t * (self.v[q] - self.v[p])).astype(np.int64)
+        z = self.depth[v, u]
+        valid = z > 0
+        if valid.sum() < config.free_space_min_pixels:
+            return False
+        z, u, v = z[valid], u[valid], v[valid]
+        K = self.K
+        points = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], 1)
+        behind = np.ones(len(z), bool)
+        for point in (p, q):
+            plane = self.planes[self.labels[point]]
+            # Normals face the camera: the camera side is positive, behind is negative.
+            behind &= points @ plane[:3] + plane[3] < -config.free_space_tau_m
+        return int(behind.sum()) >= config.free_space_min_pixels
