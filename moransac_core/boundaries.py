@@ -17,7 +17,10 @@ two tests, each against the input clusters' own planes, never a refit that drift
 * **Appearance** (touching objects of one height, whose gap is below a pixel): two groups of
   fewer than ``colour_max_points`` points each are separated when their median CIELAB
   colours differ by more than ``colour_delta_e`` (ΔE*ab). Large groups (tables) are exempt,
-  so that shading across a table never splits it.
+  so that shading across a table never splits it. **Off by default**: it helps the synthetic
+  scenes, whose objects are one colour each, but cuts a printed box face of the real lab
+  frames (the Cheez-It box of frame 0002) into a dozen clusters, one per patch of its
+  artwork; a median colour cannot tell a print from an object boundary.
 
 Both tests only ever veto a merge the geometric tests allowed.
 """
@@ -53,7 +56,8 @@ class BoundaryConfig:
         clusters' planes.
     free_space_min_pixels : Free-space pixels a line needs to count as crossing a gap.
     free_space_pairs : Closest point pairs walked; all must cross a gap for a veto.
-    colour : Veto a merge of two small groups of different colour.
+    colour : Veto a merge of two small groups of different colour (off: it splits printed
+        faces of real objects, see the module docstring).
     colour_delta_e : Median CIELAB colours further apart than this (ΔE*ab) differ.
     colour_max_points : The colour test applies when both groups have fewer points.
 
@@ -63,7 +67,7 @@ class BoundaryConfig:
     free_space_tau_m: float = 0.01
     free_space_min_pixels: int = 2
     free_space_pairs: int = 3
-    colour: bool = True
+    colour: bool = False
     colour_delta_e: float = 8.0
     colour_max_points: int = 4000
 

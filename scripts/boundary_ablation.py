@@ -19,7 +19,7 @@ from moransac_core.inference import MORansacConfig, MORansacSegmenter
 from moransac_core.synthetic import generate_frame
 
 SETTINGS = {'none': BoundaryConfig(free_space=False, colour=False),
-            'free': BoundaryConfig(colour=False), 'both': BoundaryConfig()}
+            'free': BoundaryConfig(), 'both': BoundaryConfig(colour=True)}
 
 
 def main() -> None:

@@ -104,11 +104,26 @@ def test_touching_equal_height_tops_of_different_colours_are_separated_by_colour
                                   (30, 90, 100, 160, (40, 60, 200))])
     planes = np.stack([top_plane(), top_plane()])
     clusters = np.where(image > 0, image, 0)
-    free_only, _, _ = evidence(rgb, depth, K, clusters, planes, BoundaryConfig(colour=False))
+    free_only, _, _ = evidence(rgb, depth, K, clusters, planes)  # the default: no colour
     assert not free_only.separated(np.array([0]), np.array([1]))
-    ev, xyz, labels = evidence(rgb, depth, K, clusters, planes)
+    ev, xyz, labels = evidence(rgb, depth, K, clusters, planes, BoundaryConfig(colour=True))
     assert ev.separated(np.array([0]), np.array([1]))
     assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 2
+
+
+def test_a_printed_face_stays_one_surface_by_default() -> None:
+    # One top with four patches of artwork, cut into sub-clusters along the patches: no gap,
+    # so the default evidence (free space only) never vetoes. The colour test would, which is
+    # why it is off (the lab frames' printed boxes).
+    rgb, depth, K, image = scene([(30, 90, 40, 160, (200, 40, 40))])
+    patches = np.where(image > 0, 1 + (np.arange(200) // 30 % 4)[None, :], 0)
+    palette = np.array([[200, 40, 40], [240, 220, 30], [30, 30, 30], [250, 250, 250]])
+    rgb[image > 0] = palette[patches[image > 0] - 1]
+    planes = np.stack([top_plane()] * 4)
+    ev, xyz, labels = evidence(rgb, depth, K, patches, planes)
+    assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 1
+    coloured, _, _ = evidence(rgb, depth, K, patches, planes, BoundaryConfig(colour=True))
+    assert coloured.separated(np.array([0]), np.array([1]))
 
 
 def test_large_groups_are_exempt_from_the_colour_test() -> None:
@@ -117,10 +132,11 @@ def test_large_groups_are_exempt_from_the_colour_test() -> None:
     rgb[:, 100:] = (160, 150, 140)
     halves = 1 + (np.arange(200) >= 100)[None, :].repeat(120, axis=0)
     planes = np.stack([table_plane(), table_plane()])
-    ev, _, _ = evidence(rgb, depth, K, halves, planes, BoundaryConfig(colour_max_points=4000))
+    ev, _, _ = evidence(rgb, depth, K, halves, planes,
+                        BoundaryConfig(colour=True, colour_max_points=4000))
     assert not ev.separated(np.array([0]), np.array([1]))
     strict, _, _ = evidence(rgb, depth, K, halves, planes,
-                            BoundaryConfig(colour_max_points=100_000))
+                            BoundaryConfig(colour=True, colour_max_points=100_000))
     assert strict.separated(np.array([0]), np.array([1]))
 
 
@@ -156,7 +172,8 @@ def test_without_a_depth_image_only_colour_can_veto() -> None:
     cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=8)
     labels = np.where(image > 0, image, 0).reshape(-1)[cloud.pixel_index] - 1
     ev = BoundaryEvidence(cloud.xyz, cloud.rgb, cloud.pixel_index, labels,
-                          np.stack([top_plane(), top_plane()]), None, None)
+                          np.stack([top_plane(), top_plane()]), None, None,
+                          BoundaryConfig(colour=True))
     assert not ev.separated(np.array([0]), np.array([1]))
 
 

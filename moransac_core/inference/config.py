@@ -62,7 +62,7 @@ class MORansacConfig:
         cluster; the inliers are then all its points near the plane found.
     merge : β, γ, δ and U of Algorithm 2 (:class:`~moransac_core.merge.MergeConfig`).
     boundary : The boundary tests that may veto a merge: free space on the frame's depth
-        between the groups, and a colour difference between small groups
+        between the groups, and (opt-in) a colour difference between small groups
         (:class:`~moransac_core.boundaries.BoundaryConfig`).
     min_cluster_points : Merged clusters with fewer points are dropped (label 0).
     reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take

@@ -17,8 +17,8 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     Algorithm 2 on the clusters' inliers, within each part, then across parts
     (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``); a merge the two
     tests allow is still vetoed where the boundary evidence finds free space between the
-    groups on the frame's depth image, or two small groups of different colour
-    (:mod:`moransac_core.boundaries`, ``MORansacConfig.boundary``).
+    groups on the frame's depth image (:mod:`moransac_core.boundaries`,
+    ``MORansacConfig.boundary``; its colour test is opt-in).
 ``finish``
     Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
 
