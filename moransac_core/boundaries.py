@@ -22,7 +22,14 @@ two tests, each against the input clusters' own planes, never a refit that drift
   frames (the Cheez-It box of frame 0002) into a dozen clusters, one per patch of its
   artwork; a median colour cannot tell a print from an object boundary.
 
-Both tests only ever veto a merge the geometric tests allowed.
+* **Appearance edge** (opt-in, ``edge``): the colour is compared where the groups meet, on
+  the bands of points either side of their shared boundary, so that a print that runs across
+  a cut between two sub-clusters of one face looks the same on both sides. Better than the
+  median on the lab frames (the Cheez-It face keeps most of its area in one cluster), not yet
+  clean enough to be the default: where the network's sub-clusters follow the print's own
+  edges, a band test cuts there too.
+
+Every test only ever vetoes a merge the geometric tests allowed.
 """
 
 from __future__ import annotations
@@ -60,6 +67,11 @@ class BoundaryConfig:
         faces of real objects, see the module docstring).
     colour_delta_e : Median CIELAB colours further apart than this (ΔE*ab) differ.
     colour_max_points : The colour test applies when both groups have fewer points.
+    edge : Veto a merge where the colour changes at the groups' shared boundary: the median
+        CIELAB colours of the two bands either side (each group's points within
+        ``edge_band_m`` of the other group) differ by more than ``colour_delta_e``.
+    edge_band_m : Width of each band.
+    edge_min_points : Both bands need this many points for the edge test to decide.
 
     """
 
@@ -70,22 +82,26 @@ class BoundaryConfig:
     colour: bool = False
     colour_delta_e: float = 8.0
     colour_max_points: int = 4000
+    edge: bool = False
+    edge_band_m: float = 0.01
+    edge_min_points: int = 10
 
     def __post_init__(self) -> None:
-        for name in ('free_space', 'colour'):
+        for name in ('free_space', 'colour', 'edge'):
             if not isinstance(getattr(self, name), bool):
                 fail(self, name, 'a bool')
-        for name in ('free_space_tau_m', 'colour_delta_e'):
+        for name in ('free_space_tau_m', 'colour_delta_e', 'edge_band_m'):
             if not (is_number(getattr(self, name)) and getattr(self, name) > 0):
                 fail(self, name, 'a finite number > 0')
-        for name in ('free_space_min_pixels', 'free_space_pairs', 'colour_max_points'):
+        for name in ('free_space_min_pixels', 'free_space_pairs', 'colour_max_points',
+                     'edge_min_points'):
             if not (is_int(getattr(self, name)) and getattr(self, name) >= 1):
                 fail(self, name, 'an int >= 1')
 
     @property
     def enabled(self) -> bool:
         """Whether any test is on."""
-        return self.free_space or self.colour
+        return self.free_space or self.colour or self.edge
 
 
 def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
@@ -159,7 +175,28 @@ class BoundaryEvidence:
             difference = np.median(self.lab[a], axis=0) - np.median(self.lab[b], axis=0)
             if float(np.linalg.norm(difference)) > config.colour_delta_e:
                 return True
+        if config.edge and self._edge(a, b):
+            return True
         return self.depth is not None and self._free_space(a, b)
+
+    def _edge(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the colour changes at the boundary: the bands either side differ."""
+        config = self.config
+        band_a = self._band(a, b)
+        band_b = self._band(b, a)
+        if min(len(band_a), len(band_b)) < config.edge_min_points:
+            return False
+        difference = np.median(self.lab[band_a], axis=0) - np.median(self.lab[band_b], axis=0)
+        return float(np.linalg.norm(difference)) > config.colour_delta_e
+
+    def _band(self, side: np.ndarray, other: np.ndarray) -> np.ndarray:
+        """The points of ``side`` within ``edge_band_m`` of a point of ``other``."""
+        rng = np.random.default_rng(len(other))
+        tree_points = other if len(other) <= _TREE_POINTS else other[
+            rng.choice(len(other), _TREE_POINTS, replace=False)]
+        distance, _ = cKDTree(self.xyz[tree_points]).query(
+            self.xyz[side], k=1, distance_upper_bound=self.config.edge_band_m)
+        return side[np.isfinite(distance)]
 
     def _free_space(self, a: np.ndarray, b: np.ndarray) -> bool:
         config = self.config

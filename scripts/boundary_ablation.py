@@ -19,7 +19,8 @@ from moransac_core.inference import MORansacConfig, MORansacSegmenter
 from moransac_core.synthetic import generate_frame
 
 SETTINGS = {'none': BoundaryConfig(free_space=False, colour=False),
-            'free': BoundaryConfig(), 'both': BoundaryConfig(colour=True)}
+            'free': BoundaryConfig(), 'colour': BoundaryConfig(colour=True),
+            'edge': BoundaryConfig(edge=True)}
 
 
 def main() -> None:

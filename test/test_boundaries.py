@@ -207,3 +207,22 @@ def test_fast_and_naive_merges_agree_under_a_veto(seed: int) -> None:
     naive = merge_clusters_naive(cloud.xyz, labels, planes, veto=veto)
     assert np.array_equal(fast.group, naive.group)
     assert fast.num_groups > merge_clusters(cloud.xyz, labels, planes).num_groups
+
+
+def test_the_edge_test_sees_a_colour_change_at_the_boundary_not_inside_a_print() -> None:
+    config = BoundaryConfig(edge=True)
+    # Touching tops of two colours: the bands either side of their seam differ.
+    rgb, depth, K, image = scene([(30, 90, 40, 100, (200, 40, 40)),
+                                  (30, 90, 100, 160, (40, 60, 200))])
+    two = np.where(image > 0, image, 0)
+    ev, _, _ = evidence(rgb, depth, K, two, np.stack([top_plane(), top_plane()]), config)
+    assert ev.separated(np.array([0]), np.array([1]))
+    # One printed top (stripes of artwork) cut in two inside a stripe: the same colour lies
+    # on both sides of the cut, whatever the two halves' overall colours.
+    rgb, depth, K, image = scene([(30, 90, 40, 160, (200, 40, 40))])
+    stripes = np.arange(200) // 30 % 4
+    palette = np.array([[200, 40, 40], [240, 220, 30], [30, 30, 30], [250, 250, 250]])
+    rgb[image > 0] = palette[np.broadcast_to(stripes, image.shape)[image > 0]]
+    halves = np.where(image > 0, 1 + (np.arange(200) >= 105)[None, :], 0)
+    ev, _, _ = evidence(rgb, depth, K, halves, np.stack([top_plane(), top_plane()]), config)
+    assert not ev.separated(np.array([0]), np.array([1]))
