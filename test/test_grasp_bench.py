@@ -256,6 +256,147 @@ def test_scene_config_is_validated():
         BenchSceneConfig(n_boxes=-1)
     with pytest.raises(ConfigError, match='row_gap_m'):
         BenchSceneConfig(row_gap_m=(0.004, 0.001))
+    with pytest.raises(ConfigError, match='mix'):
+        BenchSceneConfig(mix='both')  # 'both' is the command line's, not a scene mix
+    with pytest.raises(ConfigError, match='can_cap_gap_m'):
+        BenchSceneConfig(can_cap_gap_m=(0.02, 0.01))
+
+
+# (kind, placement, size_m, position) of every object as round_scene made them before the
+# hard mix existed, printed to 6 decimals: the standard mix must keep drawing exactly these
+STANDARD_ROUNDS = {
+    (3, 1, 5, 2): [
+        ('box', 'table', (0.110146, 0.102746, 0.063512), (-0.046748, 0.011722, 0.0)),
+        ('box', 'table', (0.073117, 0.162386, 0.032242), (0.099748, 0.073527, 0.0)),
+        ('box', 'table', (0.085878, 0.058396, 0.089370), (-0.194724, 0.009046, 0.0)),
+        ('box', 'table', (0.138382, 0.042800, 0.036506), (0.082814, 0.212557, 0.0)),
+        ('box', 'table', (0.042666, 0.152642, 0.040370), (0.107180, -0.060432, 0.0)),
+        ('cylinder', 'table', (0.042072, 0.078372), (-0.265010, -0.063927, 0.0)),
+        ('cylinder', 'table', (0.046309, 0.177313), (0.249576, -0.028193, 0.0)),
+    ],
+    (0, 2, 4, 3): [
+        ('box', 'row', (0.102114, 0.130087, 0.092981), (-0.308742, -0.164055, 0.0)),
+        ('box', 'row', (0.104753, 0.130087, 0.092981), (-0.204217, -0.141204, 0.0)),
+        ('box', 'row', (0.054195, 0.130087, 0.092981), (-0.123162, -0.123484, 0.0)),
+        ('box', 'table', (0.188245, 0.053348, 0.113979), (-0.483206, -0.161483, 0.0)),
+        ('cylinder', 'table', (0.037770, 0.064860), (-0.010591, -0.238951, 0.0)),
+        ('cylinder', 'table', (0.039154, 0.112072), (0.100610, -0.168304, 0.0)),
+        ('cylinder', 'table', (0.044249, 0.116844), (-0.386344, -0.340798, 0.0)),
+    ],
+}
+STANDARD_EYES = {(3, 1, 5, 2): (-0.08622, -0.144587, 0.632213),
+                 (0, 2, 4, 3): (-0.235869, -0.148908, 0.664475)}
+
+
+@pytest.mark.parametrize('key', sorted(STANDARD_ROUNDS))
+def test_the_standard_mix_draws_the_scenes_it_always_drew(key):
+    seed, round_index, n_boxes, n_cylinders = key
+    config = BenchSceneConfig(n_boxes=n_boxes, n_cylinders=n_cylinders)
+    assert config.mix == 'standard'
+    scene, T = round_scene(seed, round_index, config)
+    got = [(o.kind, o.placement, o.size_m, tuple(o.T_world_obj[:3, 3])) for o in scene.objects]
+    assert [g[:2] for g in got] == [e[:2] for e in STANDARD_ROUNDS[key]]
+    for (_, _, size, position), (_, _, size_ref, position_ref) in zip(
+            got, STANDARD_ROUNDS[key], strict=True):
+        assert size == pytest.approx(size_ref, abs=1e-6)
+        assert position == pytest.approx(position_ref, abs=1e-6)
+    assert tuple(T[:3, 3]) == pytest.approx(STANDARD_EYES[key], abs=1e-6)
+    assert scene.name == f'grasp_{seed:04d}_{round_index:03d}'
+
+
+def _gaps_along(boxes: list[SceneObject]) -> np.ndarray:
+    """Gaps between neighbours of boxes standing side by side along their own x axes."""
+    centres = np.array([o.T_world_obj[:3, 3] for o in boxes])
+    widths = np.array([o.size_m[0] for o in boxes])
+    along = np.linalg.norm(np.diff(centres, axis=0), axis=1)
+    return along - (widths[:-1] + widths[1:]) / 2
+
+
+def _upright(obj: SceneObject) -> bool:
+    return bool(obj.T_world_obj[2, 2] > 1 - 1e-9 and abs(obj.T_world_obj[2, 3]) < 1e-9)
+
+
+def _can_pairs(scene) -> list[tuple[SceneObject, SceneObject]]:
+    cans = [o for o in scene.objects if o.kind == 'cylinder' and _upright(o)]
+    pairs = []
+    for i, a in enumerate(cans):
+        for b in cans[i + 1:]:
+            if a.size_m[1] == b.size_m[1]:
+                pairs.append((a, b))
+    return pairs
+
+
+@pytest.mark.parametrize('seed', [0, 7])
+def test_every_hard_round_holds_every_hard_case(seed):
+    config = BenchSceneConfig(mix='hard')
+    lo, hi = config.can_cap_gap_m
+    for r in range(6):
+        scene, T = round_scene(seed, r, config)
+        again, T_again = round_scene(seed, r, config)
+        assert np.array_equal(T, T_again) and all(
+            np.array_equal(a.T_world_obj, b.T_world_obj)
+            for a, b in zip(scene.objects, again.objects, strict=True))
+        kinds = [o.kind for o in scene.objects]
+        assert kinds.count('box') == 5 and kinds.count('cylinder') == 2
+        assert [o.object_id for o in scene.objects] == list(range(1, 8))
+        # a row of touching boxes of one height and depth
+        row = [o for o in scene.objects if o.group_id == 1]
+        assert 2 <= len(row) <= 3 and all(o.placement == 'row' and _upright(o) for o in row)
+        assert len({o.size_m[2] for o in row}) == 1 and len({o.size_m[1] for o in row}) == 1
+        assert np.all((_gaps_along(row) >= 0.0005 - 1e-9) & (_gaps_along(row) <= 0.004 + 1e-9))
+        # a pair of identical boxes side by side with a small gap
+        pair = [o for o in scene.objects if o.group_id == 2]
+        assert len(pair) == 2 and all(o.kind == 'box' and _upright(o) for o in pair)
+        assert pair[0].size_m == pair[1].size_m
+        assert pair[0].colour == pair[1].colour and pair[0].texture == pair[1].texture
+        gap = float(_gaps_along(pair)[0])
+        assert config.pair_gap_m[0] - 1e-9 <= gap <= config.pair_gap_m[1] + 1e-9
+        # two upright cans of one height, caps lo..hi apart
+        pairs = _can_pairs(scene)
+        assert len(pairs) == 1
+        a, b = pairs[0]
+        axes_apart = np.linalg.norm(a.T_world_obj[:2, 3] - b.T_world_obj[:2, 3])
+        cap_gap = axes_apart - a.size_m[0] - b.size_m[0]
+        assert lo - 1e-9 <= cap_gap <= hi + 1e-9
+        # a thin box lying flat with a large footprint
+        flat = [o for o in scene.objects if o.kind == 'box' and o.group_id == 0
+                and _upright(o) and 0.01 - 1e-9 <= o.size_m[2] <= 0.03 + 1e-9
+                and min(o.size_m[:2]) >= 0.12 - 1e-9]
+        assert flat
+        assert 0.0 <= camera_tilt_deg(T) <= 25.0 + 1e-6
+        assert scene.name == f'grasp_hard_{seed:04d}_{r:03d}'
+
+
+def test_the_hard_mix_is_its_own_stream():
+    hard, _ = round_scene(0, 0, BenchSceneConfig(mix='hard'))
+    standard, _ = round_scene(0, 0, BenchSceneConfig())
+    assert not all(a.size_m == b.size_m for a, b in
+                   zip(hard.objects, standard.objects, strict=False))
+
+
+@pytest.mark.parametrize(('n_boxes', 'n_cylinders', 'row', 'pair', 'can_pairs'), [
+    (1, 1, 0, 0, 0), (3, 2, 2, 0, 1), (4, 0, 2, 2, 0), (7, 3, 3, 2, 1)])
+def test_small_and_large_hard_rounds_use_what_fits(n_boxes, n_cylinders, row, pair, can_pairs):
+    config = BenchSceneConfig(n_boxes=n_boxes, n_cylinders=n_cylinders, mix='hard')
+    for r in range(3):
+        scene, _ = round_scene(1, r, config)
+        kinds = [o.kind for o in scene.objects]
+        assert kinds.count('box') == n_boxes and kinds.count('cylinder') == n_cylinders
+        rows = [o for o in scene.objects if o.group_id == 1]
+        # with 7 boxes the row takes 2 or 3 (the row's third box comes before free boxes)
+        assert len(rows) == row or (n_boxes == 7 and len(rows) in (2, 3))
+        assert len([o for o in scene.objects if o.group_id == 2]) == pair
+        assert len(_can_pairs(scene)) == can_pairs
+        flat = [o for o in scene.objects if o.kind == 'box' and o.group_id == 0
+                and o.size_m[2] <= 0.03 and min(o.size_m[:2]) >= 0.12 - 1e-9]
+        assert len(flat) >= (1 if n_boxes in (1, 3) or n_boxes >= 5 else 0)
+
+
+def test_hard_rounds_of_six_boxes_have_rows_of_two_and_three():
+    config = BenchSceneConfig(n_boxes=6, mix='hard')
+    lengths = {len([o for o in round_scene(0, r, config)[0].objects if o.group_id == 1])
+               for r in range(8)}
+    assert lengths == {2, 3}
 
 
 # ---------------------------------------------------------------- normal STD

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from moransac_core.cli import main
+from moransac_core.cli import build_parser, main
 from moransac_core.errors import ConfigError
-from moransac_core.grasp_bench.command import build_rows
+from moransac_core.grasp_bench.command import build_rows, mixes_to_run
 from moransac_core.grasp_bench.pickers import (
     LabelPicker,
     NormalStdPicker,
@@ -240,6 +240,46 @@ def test_command_line_errors_are_one_line(capsys, argv, message):
     err = capsys.readouterr().err.strip()
     assert err.startswith('moransac grasp-bench: ') and message in err
     assert len(err.splitlines()) == 1
+
+
+def test_the_command_line_takes_a_scene_mix(capsys):
+    parser = build_parser()
+    assert parser.parse_args(['grasp-bench']).mix == 'standard'
+    for mix in ('standard', 'hard', 'both'):
+        assert parser.parse_args(['grasp-bench', '--mix', mix]).mix == mix
+    with pytest.raises(SystemExit):
+        parser.parse_args(['grasp-bench', '--mix', 'easy'])
+    assert 'invalid choice' in capsys.readouterr().err
+    assert mixes_to_run('both') == ('hard', 'standard')
+    assert mixes_to_run('hard') == ('hard',)
+    with pytest.raises(ConfigError, match='unknown mix'):
+        mixes_to_run('easy')
+
+
+def test_the_mix_is_in_the_heading_and_the_json(tmp_path):
+    standard = BenchReport(ProtocolConfig(rounds=1), [])
+    hard = BenchReport(ProtocolConfig(rounds=1, scene=BenchSceneConfig(mix='hard')), [])
+    assert 'mix' not in markdown(standard).splitlines()[0]  # today's heading, unchanged
+    assert 'hard scene mix' in markdown(hard).splitlines()[0]
+    data = json.loads(write_report(hard, tmp_path / 'hard.json').read_text())
+    assert data['settings']['mix'] == 'hard'
+    assert report_from_json(data).config.scene.mix == 'hard'
+    del data['settings']['mix']  # a file written before the mix was recorded
+    assert report_from_json(data).config.scene.mix == 'standard'
+
+
+def test_both_mixes_print_two_labelled_tables_hard_first(capsys, tmp_path):
+    argv = ['grasp-bench', '--rounds', '1', '--boxes', '1', '--cylinders', '0', '--methods',
+            'ground-truth', '--strategies', 'highest_centroid', '--mix', 'both', '--quiet',
+            '--json', str(tmp_path / 'bench.json')]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.index('## Hard scene mix') < out.index('## Standard scene mix')
+    assert out.count('| ground-truth | highest_centroid |') == 2
+    hard = json.loads((tmp_path / 'bench-hard.json').read_text())
+    standard = json.loads((tmp_path / 'bench-standard.json').read_text())
+    assert (hard['settings']['mix'], standard['settings']['mix']) == ('hard', 'standard')
+    assert not (tmp_path / 'bench.json').exists()
 
 
 def test_protocol_config_is_validated():

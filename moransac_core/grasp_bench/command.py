@@ -10,8 +10,8 @@ from moransac_core.cli import _positive_int, _split_list  # the command line's o
 from moransac_core.errors import ConfigError
 from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD_METHOD
 
-__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'NORMAL_STD', 'add_arguments', 'build_rows',
-           'run']
+__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'MIX_CHOICES', 'NORMAL_STD', 'add_arguments',
+           'build_rows', 'mixes_to_run', 'run']
 
 NORMAL_STD = NORMAL_STD_METHOD
 """SuctionNet-1Billion's training-free baseline (``normal_std.py``); it has no strategy."""
@@ -23,6 +23,22 @@ DEFAULT_METHODS = ('mo-ransac', 'ransac', 'gc-ransac', 'magsac', 'magsac++', 'op
                    'o3d-patches', NORMAL_STD)
 EXTRA_METHODS = (GROUND_TRUTH,)
 """Accepted by ``--methods`` but not run by default."""
+
+
+MIX_CHOICES = ('standard', 'hard', 'both')
+"""``--mix``: a scene mix of ``scenes.MIXES``, or both (hard first, then standard)."""
+
+
+def mixes_to_run(mix: str) -> tuple[str, ...]:
+    """The scene mixes that ``--mix mix`` plays, in the order their tables are printed."""
+    if mix not in MIX_CHOICES:
+        raise ConfigError(f'unknown mix {mix!r}; choose from {", ".join(MIX_CHOICES)}')
+    return ('hard', 'standard') if mix == 'both' else (mix,)
+
+
+def _suffixed(path: Path, mix: str) -> Path:
+    """``results.json`` -> ``results-hard.json`` (with ``--mix both``: one file per mix)."""
+    return path.with_name(f'{path.stem}-{mix}{path.suffix}')
 
 
 def _non_negative_int(text: str) -> int:
@@ -43,6 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='boxes (planar objects) per round')
     parser.add_argument('--cylinders', type=_non_negative_int, default=2,
                         help='cans (curved objects) per round')
+    parser.add_argument('--mix', choices=MIX_CHOICES, default='standard',
+                        help='scene mix: standard (the usual rounds), hard (every round has a '
+                        'row of touching boxes, an identical pair, two cans with close caps '
+                        'and a flat box) or both (two tables, hard first; --json and --plot '
+                        'get -hard and -standard suffixes)')
     parser.add_argument('--methods', type=_split_list, default=list(DEFAULT_METHODS),
                         help='comma-separated, from segmentation methods, '
                         f'{NORMAL_STD} and {GROUND_TRUTH} (default: '
@@ -119,22 +140,38 @@ def build_rows(methods: list[str], strategies: list[str], cup_radius_m: float,
 
 
 def run(args: argparse.Namespace) -> int:
-    """``moransac grasp-bench``: play the rounds, print the tables, write JSON and plot."""
+    """
+    ``moransac grasp-bench``: play the rounds, print the tables, write JSON and plot.
+
+    With ``--mix both`` the hard rounds are played and printed first, then the standard ones,
+    each under its own heading; the JSON and the plot get one file per mix.
+    """
     from moransac_core.grasp_bench.cup import CupConfig
     from moransac_core.grasp_bench.protocol import ProtocolConfig, run_benchmark
     from moransac_core.grasp_bench.report import markdown, plot_rates, write_json
     from moransac_core.grasp_bench.scenes import BenchSceneConfig
 
-    scene = BenchSceneConfig(n_boxes=args.boxes, n_cylinders=args.cylinders)
-    config = ProtocolConfig(rounds=args.rounds, seed=args.seed, scene=scene,
-                            cup=CupConfig(radius_m=args.cup_radius_m))
-    rows = build_rows(args.methods, args.strategies, args.cup_radius_m, args.num_points)
-    report = run_benchmark(rows, config, progress=not args.quiet)
-    print(markdown(report))
-    print(f'\n{len(rows)} rows x {config.rounds} rounds in {report.seconds:.0f} s '
-          f'(rendering {report.render_seconds:.0f} s)', file=sys.stderr)
-    if args.json:
-        write_json(report, args.json)
-    if args.plot:
-        plot_rates(report, args.plot)
+    mixes = mixes_to_run(args.mix)
+    configs = [ProtocolConfig(rounds=args.rounds, seed=args.seed,
+                              scene=BenchSceneConfig(n_boxes=args.boxes,
+                                                     n_cylinders=args.cylinders, mix=mix),
+                              cup=CupConfig(radius_m=args.cup_radius_m))
+               for mix in mixes]  # all validated before any round is played
+    # fresh pickers per mix, so the standard table of --mix both equals --mix standard's
+    row_sets = [build_rows(args.methods, args.strategies, args.cup_radius_m, args.num_points)
+                for _ in mixes]
+    for mix, config, rows in zip(mixes, configs, row_sets, strict=True):
+        report = run_benchmark(rows, config, progress=not args.quiet)
+        if len(mixes) > 1:
+            print(f'## {mix.capitalize()} scene mix\n')
+        print(markdown(report))
+        if len(mixes) > 1 and mix != mixes[-1]:
+            print()
+        label = f'{mix} mix: ' if len(mixes) > 1 else ''
+        print(f'\n{label}{len(rows)} rows x {config.rounds} rounds in {report.seconds:.0f} s '
+              f'(rendering {report.render_seconds:.0f} s)', file=sys.stderr)
+        if args.json:
+            write_json(report, _suffixed(args.json, mix) if len(mixes) > 1 else args.json)
+        if args.plot:
+            plot_rates(report, _suffixed(args.plot, mix) if len(mixes) > 1 else args.plot)
     return 0

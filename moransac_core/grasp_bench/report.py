@@ -79,10 +79,12 @@ def reasons_table(report: BenchReport) -> str:
 
 
 def markdown(report: BenchReport) -> str:
-    """Every table with a heading line giving the settings."""
+    """Every table with a heading line giving the settings (and the mix, unless standard)."""
     s = report.settings()
     cup = s['cup']
+    mix = report.config.scene.mix
     header = (f'Simulated grasp benchmark: {s["rounds"]} rounds, seed {s["seed"]}, '
+              + ('' if mix == 'standard' else f'{mix} scene mix, ') +
               f'{s["boxes"]} boxes + {s["cylinders"]} cans a round, cup radius '
               f'{cup["radius_m"] * 1e3:g} mm, compliance {cup["compliance_m"] * 1e3:g} mm, '
               f'max angle {cup["max_angle_deg"]:g} deg, '
@@ -98,10 +100,12 @@ def markdown(report: BenchReport) -> str:
 
 
 def write_json(report: BenchReport, path: Path) -> Path:
-    """Write :meth:`BenchReport.to_json` to ``path`` (folders created)."""
+    """Write :meth:`BenchReport.to_json` and the scene mix to ``path`` (folders created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report.to_json(), indent=1))
+    data = report.to_json()
+    data['settings']['mix'] = report.config.scene.mix
+    path.write_text(json.dumps(data, indent=1))
     return path
 
 
@@ -110,8 +114,8 @@ def report_from_json(data: dict) -> BenchReport:
     Rebuild a report from :func:`write_json`'s data, for the tables and the plot.
 
     The settings come back as far as the JSON holds them (rounds, seed, object counts, the
-    cup, the image size, the removal rules; not the intrinsics); the rows and every attempt
-    come back whole.
+    scene mix, ``'standard'`` in files written before it was recorded, the cup, the image
+    size, the removal rules; not the intrinsics); the rows and every attempt come back whole.
     """
     from moransac_core.grasp_bench.cup import CupConfig
     from moransac_core.grasp_bench.scenes import BenchSceneConfig
@@ -124,7 +128,8 @@ def report_from_json(data: dict) -> BenchReport:
                                 sensor_noise=settings['sensor_noise'])
     config = ProtocolConfig(
         rounds=settings['rounds'], seed=settings['seed'],
-        scene=BenchSceneConfig(n_boxes=settings['boxes'], n_cylinders=settings['cylinders']),
+        scene=BenchSceneConfig(n_boxes=settings['boxes'], n_cylinders=settings['cylinders'],
+                               mix=settings.get('mix', 'standard')),
         synthetic=synthetic, cup=CupConfig(**settings['cup']),
         failures_before_hand_removal=settings['failures_before_hand_removal'],
         empty_picks_before_hand_removal=settings['empty_picks_before_hand_removal'])

@@ -9,7 +9,14 @@ The other boxes stand free; sometimes one box is stacked on another, or a can st
 box; sometimes a can lies on its side. Sizes follow YCB and grocery items (boxes 4-20 cm a
 side, cans of radius 3-5 cm).
 
-Everything comes from ``np.random.default_rng([seed, round_index])`` and is built with the
+The ``'hard'`` mix (``BenchSceneConfig.mix``) puts the cases that split plane-fit methods in
+every round: a row of touching equal-height boxes, a pair of identical boxes (one size, one
+colour and texture) side by side with a small gap, two upright cans of one height whose caps
+are 5-15 mm apart, and a thin box lying flat (a book or a tray, 1-3 cm tall); see
+:func:`round_scene` for what is dropped when the object counts are too small.
+
+Everything comes from ``np.random.default_rng([seed, round_index])`` (the ``'hard'`` mix:
+``[seed, round_index, 1]``, so the ``'standard'`` draws do not change) and is built with the
 generator's own parts (``synthetic.layout`` placement, ``synthetic.scene`` label assignment
 and surroundings), so ids, labels and ground truth follow ``moransac_core.synthetic``.
 """
@@ -37,7 +44,13 @@ from moransac_core.synthetic.objects import SceneObject, Texture
 from moransac_core.synthetic.poses import make_transform, rot_y, rot_z
 from moransac_core.synthetic.scene import Scene, _assign_labels, _surroundings
 
-__all__ = ['BenchSceneConfig', 'observe_pose', 'round_scene', 'scene_from_objects']
+__all__ = ['MIXES', 'BenchSceneConfig', 'observe_pose', 'round_scene', 'scene_from_objects']
+
+MIXES = ('standard', 'hard')
+"""Scene mixes of the benchmark: today's rounds, and rounds that hold every hard case."""
+
+_MIX_STREAM = {'standard': (), 'hard': (1,)}  # appended to [seed, round_index]
+_ROW_GROUP, _PAIR_GROUP = 1, 2  # group ids of the row and of the identical pair
 
 _EYE_CLEARANCE_M = 0.08  # the camera keeps this far from every object's bounding box
 _VIEW_MARGIN_PX = 8  # object bounding boxes must project this far inside the image
@@ -82,6 +95,12 @@ class BenchSceneConfig:
     camera_distance_m : eye to the look-at point.
     camera_tilt_deg : optical axis from straight down.
     camera_roll_deg_max : roll jitter about the optical axis, +-.
+    mix : ``'standard'`` (the rounds above) or ``'hard'`` (every round holds a row, an
+        identical pair, a can pair and a flat box; see :func:`round_scene`).
+    pair_gap_m : gap between the two boxes of the identical pair (hard mix).
+    can_cap_gap_m : gap between the caps of the can pair (hard mix).
+    flat_box_edge_m, flat_box_height_m : the flat box's footprint edges (log-uniform) and
+        height (hard mix).
 
     """
 
@@ -104,8 +123,15 @@ class BenchSceneConfig:
     camera_distance_m: tuple[float, float] = (0.45, 0.65)
     camera_tilt_deg: tuple[float, float] = (0.0, 25.0)
     camera_roll_deg_max: float = 5.0
+    mix: str = 'standard'
+    pair_gap_m: tuple[float, float] = (0.003, 0.015)
+    can_cap_gap_m: tuple[float, float] = (0.005, 0.015)
+    flat_box_edge_m: tuple[float, float] = (0.12, 0.24)
+    flat_box_height_m: tuple[float, float] = (0.01, 0.03)
 
     def __post_init__(self) -> None:
+        if self.mix not in MIXES:
+            fail(self, 'mix', f'one of {", ".join(MIXES)}')
         for name in ('n_boxes', 'n_cylinders'):
             if not (is_int(getattr(self, name)) and 0 <= getattr(self, name) <= 30):
                 fail(self, name, 'an int in [0, 30]')
@@ -124,6 +150,10 @@ class BenchSceneConfig:
         _check_range(self, 'clearance_m', 0.0, 0.2)
         _check_range(self, 'camera_distance_m', 0.2, 2.0)
         _check_range(self, 'camera_tilt_deg', 0.0, 60.0)
+        _check_range(self, 'pair_gap_m', 0.0, 0.05)
+        _check_range(self, 'can_cap_gap_m', 0.0, 0.05)
+        _check_range(self, 'flat_box_edge_m', 0.01, 0.5)
+        _check_range(self, 'flat_box_height_m', 0.005, 0.1)
         for name in ('flat_box_probability', 'row_probability', 'same_colour_row_probability',
                      'lying_cylinder_probability', 'stacked_box_probability',
                      'can_on_box_probability'):
@@ -187,10 +217,43 @@ class _Draw:
         return [replace(b, colour=look[0], texture=look[1], placement='row', group_id=1)
                 for b, look in zip(boxes, looks, strict=True)]
 
-    def can(self, lying: bool, scale: float = 1.0) -> SceneObject:
+    def pair(self) -> list[SceneObject]:
+        """Two identical boxes (size, colour, texture) side by side along x, centred."""
+        rng, config = self.rng, self.config
+        height = float(rng.uniform(*config.row_height_m))
+        width, depth = (_log_uniform(rng, *config.row_box_edge_m) for _ in range(2))
+        gap = float(rng.uniform(*config.pair_gap_m))
+        colour, texture = self.look(height)
+
+        def make(size_m: tuple[float, float, float], T: np.ndarray) -> SceneObject:
+            return SceneObject(0, 'box', tuple(float(v) for v in size_m), T, colour, texture,
+                               placement='row', group_id=_PAIR_GROUP)
+
+        return grid_boxes(make, [[width, width]], [depth], height, [[gap]], [])
+
+    def flat_box(self) -> SceneObject:
+        """A thin box with a large footprint lying flat (a book, a tray)."""
+        dx, dy = (_log_uniform(self.rng, *self.config.flat_box_edge_m) for _ in range(2))
+        return self.box((dx, dy, float(self.rng.uniform(*self.config.flat_box_height_m))))
+
+    def can_pair(self) -> list[SceneObject]:
+        """Two upright cans of one height along x, caps ``can_cap_gap_m`` apart, centred."""
+        first = self.can(False)
+        second = self.can(False, height_m=first.size_m[1])
+        gap = float(self.rng.uniform(*self.config.can_cap_gap_m))
+        r1, r2 = first.size_m[0], second.size_m[0]
+        xs = (-r2 - gap / 2, r1 + gap / 2)  # the pair's bounding box is centred on the origin
+        return [replace(c, T_world_obj=make_transform(c.T_world_obj[:3, :3],
+                                                      np.array([x, 0.0, 0.0])))
+                for c, x in zip((first, second), xs, strict=True)]
+
+    def can(self, lying: bool, scale: float = 1.0,
+            height_m: float | None = None) -> SceneObject:
+        """A can posed at the origin; ``height_m`` None draws its height."""
         rng = self.rng
         radius = float(rng.uniform(*self.config.cylinder_radius_m)) * scale
-        height = float(rng.uniform(*self.config.cylinder_height_m))
+        height = (float(rng.uniform(*self.config.cylinder_height_m)) if height_m is None
+                  else float(height_m))
         yaw = float(rng.uniform(0.0, 2 * np.pi))
         colour, texture = random_colour(rng), random_texture(rng, 'cylinder', height)
         obj = SceneObject(0, 'cylinder', (radius, height),
@@ -247,26 +310,17 @@ def _stack_can(layout: Layout, draw: _Draw) -> SceneObject | None:
     return place_stacked(layout, obj, support, draw.rng)
 
 
-def round_scene(seed: int, round_index: int, config: BenchSceneConfig = BenchSceneConfig(),
-                synthetic: SyntheticConfig | None = None) -> tuple[Scene, np.ndarray]:
-    """
-    Return the scene of round ``round_index`` of series ``seed`` and its observe pose.
+def _place_group(layout: Layout, draw: _Draw, group: list[SceneObject],
+                 focus: np.ndarray) -> bool:
+    """Slide a rigid group (centred at the origin) into the clutter; False if it fits nowhere."""
+    clearance = float(draw.rng.uniform(*draw.config.clearance_m))
+    return bool(place_group(layout, group, draw.yaw(), focus, _REGION_HALF_M, clearance, True,
+                            draw.rng))
 
-    The pose ``T_world_cam`` (4, 4; optical frame) comes from :func:`observe_pose`. Both are
-    pure functions of ``(seed, round_index, config, synthetic)``. The scene holds exactly
-    ``config.n_boxes + config.n_cylinders`` objects unless the clutter region is full (then
-    fewer; never in the default configuration).
-    """
-    for name, value in (('seed', seed), ('round_index', round_index)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ValueError(f'{name} must be a non-negative integer, got {value!r}')
-    synthetic = synthetic if synthetic is not None else SyntheticConfig()
-    rng = np.random.default_rng([int(seed), int(round_index)])
-    draw = _Draw(rng, config)
-    table_half = np.array([rng.uniform(0.5, 0.8), rng.uniform(0.35, 0.5)])
-    focus = rng.uniform(-1.0, 1.0, 2) * np.maximum(table_half - _REGION_HALF_M - 0.1, 0.0)
-    layout = Layout(tuple(table_half))
 
+def _standard_round(layout: Layout, draw: _Draw, focus: np.ndarray) -> None:
+    """Today's mix: usually a row, free boxes and cans, sometimes a stack or a lying can."""
+    rng, config = draw.rng, draw.config
     n_row = 0
     if config.n_boxes >= 2 and rng.uniform() < config.row_probability:
         n_row = int(rng.integers(config.row_length[0],
@@ -294,9 +348,77 @@ def round_scene(seed: int, round_index: int, config: BenchSceneConfig = BenchSce
     if stack_can and _stack_can(layout, draw) is None:
         _place_on_table(layout, draw, lambda: draw.can(False), focus)
 
+
+def _hard_round(layout: Layout, draw: _Draw, focus: np.ndarray) -> None:
+    """
+    The hard mix: a row, an identical pair, a flat box and a can pair in every round.
+
+    The boxes go, in this order of priority, to a row of ``row_length[0]`` boxes, the pair
+    (2 boxes), the flat box (1), up to ``row_length[1]`` boxes in the row, then free boxes:
+    with the default 5 boxes the row has 2 boxes (rows of 3 need 6 boxes or more), with 4 there
+    is no flat box, with 3 no pair, with 1 only the flat box. Two cans or more give the can
+    pair, further cans stand free (the first of them lies on its side with
+    ``lying_cylinder_probability``); a single can stands free. Nothing is stacked. A group that
+    finds no room (never with the defaults) is replaced by free objects.
+    """
+    rng, config = draw.rng, draw.config
+    rest = config.n_boxes
+    n_row = config.row_length[0] if rest >= config.row_length[0] else 0
+    rest -= n_row
+    n_pair = 2 if rest >= 2 else 0
+    rest -= n_pair
+    n_flat = 1 if rest >= 1 else 0
+    rest -= n_flat
+    if n_row and rest:
+        extra = int(rng.integers(0, min(config.row_length[1] - n_row, rest) + 1))
+        n_row, rest = n_row + extra, rest - extra
+
+    n_free = rest
+    if n_row and not _place_group(layout, draw, draw.row(n_row), focus):
+        n_free += n_row
+    if n_flat and _place_on_table(layout, draw, draw.flat_box, focus) is None:
+        n_free += n_flat
+    if n_pair and not _place_group(layout, draw, draw.pair(), focus):
+        n_free += n_pair
+    n_cans = config.n_cylinders
+    if n_cans >= 2:
+        n_cans -= 2 if _place_group(layout, draw, draw.can_pair(), focus) else 0
+    for _ in range(n_free):
+        _place_on_table(layout, draw, lambda: draw.box(draw.free_box_size()), focus)
+    lying = rng.uniform() < config.lying_cylinder_probability
+    for k in range(n_cans):
+        _place_on_table(layout, draw, lambda k=k: draw.can(lying and k == 0), focus)
+
+
+def round_scene(seed: int, round_index: int, config: BenchSceneConfig = BenchSceneConfig(),
+                synthetic: SyntheticConfig | None = None) -> tuple[Scene, np.ndarray]:
+    """
+    Return the scene of round ``round_index`` of series ``seed`` and its observe pose.
+
+    The pose ``T_world_cam`` (4, 4; optical frame) comes from :func:`observe_pose`. Both are
+    pure functions of ``(seed, round_index, config, synthetic)``. The scene holds exactly
+    ``config.n_boxes + config.n_cylinders`` objects unless the clutter region is full (then
+    fewer; never in the default configuration). ``config.mix`` picks the standard rounds or
+    the hard ones (see :func:`_hard_round`).
+    """
+    for name, value in (('seed', seed), ('round_index', round_index)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f'{name} must be a non-negative integer, got {value!r}')
+    synthetic = synthetic if synthetic is not None else SyntheticConfig()
+    rng = np.random.default_rng([int(seed), int(round_index), *_MIX_STREAM[config.mix]])
+    draw = _Draw(rng, config)
+    table_half = np.array([rng.uniform(0.5, 0.8), rng.uniform(0.35, 0.5)])
+    focus = rng.uniform(-1.0, 1.0, 2) * np.maximum(table_half - _REGION_HALF_M - 0.1, 0.0)
+    layout = Layout(tuple(table_half))
+
+    if config.mix == 'hard':
+        _hard_round(layout, draw, focus)
+    else:
+        _standard_round(layout, draw, focus)
     everything = _assign_labels(_surroundings(rng, table_half, focus, False) + layout.objects)
+    prefix = '' if config.mix == 'standard' else f'{config.mix}_'
     scene = Scene('mixed', everything[2:], everything[:2], table_half, focus,
-                  name=f'grasp_{int(seed):04d}_{int(round_index):03d}')
+                  name=f'grasp_{prefix}{int(seed):04d}_{int(round_index):03d}')
     return scene, observe_pose(rng, scene, config, synthetic)
 
 
