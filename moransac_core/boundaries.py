@@ -40,6 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.geometry.cloud import valid_depth_mask
 
 __all__ = ['BoundaryConfig', 'BoundaryEvidence', 'rgb_to_lab']
 
@@ -117,6 +118,13 @@ def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
                      200 * (f[..., 1] - f[..., 2])], axis=-1)
 
 
+def _at_most(indices: np.ndarray, limit: int, rng: np.random.Generator) -> np.ndarray:
+    """``indices``, or ``limit`` of them drawn from ``rng`` without replacement."""
+    if len(indices) <= limit:
+        return indices
+    return indices[rng.choice(len(indices), limit, replace=False)]
+
+
 class BoundaryEvidence:
     """
     The boundary tests on one cloud's clusters; :meth:`separated` is the merge's veto.
@@ -148,11 +156,13 @@ class BoundaryEvidence:
         bounds = np.concatenate([[0], np.cumsum(np.bincount(labels[inside],
                                                             minlength=len(planes)))])
         self.members = [order[bounds[k]:bounds[k + 1]] for k in range(len(planes))]
-        self.lab = rgb_to_lab(np.asarray(rgb))
+        # CIELAB only for the colour tests, which are off by default: not on every frame.
+        self.lab = (rgb_to_lab(np.asarray(rgb)) if self.config.colour or self.config.edge
+                    else None)
         self.depth = None
         if depth_m is not None and K is not None and self.config.free_space:
             depth = np.asarray(depth_m, dtype=np.float64)
-            self.depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+            self.depth = np.where(valid_depth_mask(depth), depth, 0.0)
             self.K = np.asarray(K, dtype=np.float64)
             width = depth.shape[1]
             self.v, self.u = np.divmod(np.asarray(pixel_index, np.int64), width)
@@ -191,9 +201,7 @@ class BoundaryEvidence:
 
     def _band(self, side: np.ndarray, other: np.ndarray) -> np.ndarray:
         """The points of ``side`` within ``edge_band_m`` of a point of ``other``."""
-        rng = np.random.default_rng(len(other))
-        tree_points = other if len(other) <= _TREE_POINTS else other[
-            rng.choice(len(other), _TREE_POINTS, replace=False)]
+        tree_points = _at_most(other, _TREE_POINTS, np.random.default_rng(len(other)))
         distance, _ = cKDTree(self.xyz[tree_points]).query(
             self.xyz[side], k=1, distance_upper_bound=self.config.edge_band_m)
         return side[np.isfinite(distance)]
@@ -202,10 +210,8 @@ class BoundaryEvidence:
         config = self.config
         small, large = (a, b) if len(a) <= len(b) else (b, a)
         rng = np.random.default_rng(len(small) * 7919 + len(large))
-        if len(large) > _TREE_POINTS:
-            large = large[rng.choice(len(large), _TREE_POINTS, replace=False)]
-        if len(small) > _QUERY_POINTS:
-            small = small[rng.choice(len(small), _QUERY_POINTS, replace=False)]
+        large = _at_most(large, _TREE_POINTS, rng)
+        small = _at_most(small, _QUERY_POINTS, rng)
         distance, nearest = cKDTree(self.xyz[large]).query(self.xyz[small], k=1)
         pairs = np.argsort(distance, kind='stable')[:config.free_space_pairs]
         return all(self._gap(int(small[i]), int(large[nearest[i]])) for i in pairs)

@@ -42,7 +42,7 @@ def save_result(path: Path, result: FrameResult) -> None:
                         seconds=np.float64(result.seconds))
 
 
-_PRECISIONS_SHOWN: set[tuple[str, str]] = set()
+_PRECISIONS_SHOWN: set[str] = set()
 
 
 def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
@@ -58,11 +58,11 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
                                precision=args.precision)
     choice = getattr(segmenter, 'precision', None)
     if choice is not None and not args.quiet:
-        line = (choice.requested, f'network precision {choice.precision} '
-                f'(--precision {choice.requested}): {choice.reason}')
+        line = (f'network precision {choice.precision} (--precision {choice.requested}): '
+                f'{choice.reason}')
         if line not in _PRECISIONS_SHOWN:
             _PRECISIONS_SHOWN.add(line)
-            print(line[1], file=sys.stderr)
+            print(line, file=sys.stderr)
     return segmenter
 
 

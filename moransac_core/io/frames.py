@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from moransac_core.errors import FrameError
+from moransac_core.geometry.cloud import valid_depth_mask
 
 MAX_DEPTH_M = 1000.0
 """Depth beyond this is refused as implausible (wrong units or ``depth_scale``)."""
@@ -94,7 +95,7 @@ def validate_frame(frame: Frame, where: str | None = None) -> Frame:
         determinant = abs(np.linalg.det(K))
     if K[0, 0] <= 0 or K[1, 1] <= 0 or determinant < 1e-9:
         raise FrameError(f'{where}: K is singular or has non-positive focal lengths')
-    valid = np.isfinite(depth) & (depth > 0)  # NaN, inf, 0 and negative depth: invalid pixels
+    valid = valid_depth_mask(depth)  # NaN, inf, 0 and negative depth: invalid pixels
     if not valid.any():
         raise FrameError(f'{where}: depth has no valid pixel (all zero, negative, NaN or inf)')
     deepest = float(depth[valid].max())

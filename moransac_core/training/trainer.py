@@ -52,6 +52,7 @@ from moransac_core.training.config import OptimConfig, TrainConfig, save_train_c
 from moransac_core.training.data import (
     Batch,
     TrainingSamples,
+    collate_samples,
     loss_generator,
     make_loader,
     resolve_sources,
@@ -372,8 +373,6 @@ class Trainer:
                         self.precision.requested, self.precision.reason)
 
     def _first_batch(self) -> Batch:
-        from moransac_core.training.data import collate_samples
-
         size = min(self.config.data.batch_size, len(self.dataset))
         return collate_samples([self.dataset[i] for i in range(size)])
 
@@ -579,8 +578,6 @@ def profile_steps(config: TrainConfig, steps: int = 4, warmup: int = 1) -> dict[
     model = DPCNet(config.model).to(context.device).train()
     optimizer = make_optimizer(model, config.optim)
     dataset = TrainingSamples(resolve_sources(config.data, None), config)
-    from moransac_core.training.data import collate_samples
-
     times: dict[str, list[float]] = {stage: [] for stage in STAGES}
     for step in range(warmup + steps):
         start = time.perf_counter()
