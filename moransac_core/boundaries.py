@@ -4,24 +4,44 @@ Boundary evidence between two groups of clusters before the merge joins them.
 Algorithm 2 merges two groups when they are close and coplanar; it never asks whether the
 surface between them is continuous, so the tops of two boxes of one height merge across the
 gap between them, and rows of touching boxes become one cluster. :class:`BoundaryEvidence`
-answers that question for the merge (``merge_clusters(..., veto=evidence.separated)``) with
-two tests, each against the input clusters' own planes, never a refit that drifts:
+answers that question for the merge (``merge_clusters(..., veto=evidence.separated)``). Every
+test looks at where the two groups meet (their *boundary pairs*: points of the smaller group
+within ``boundary_band_m`` of the groups' closest distance, each with its nearest point of the
+other group) and measures against the input clusters' own planes there, never against a
+merged group's refit, which drifts as a group grows:
 
-* **Free space** (needs the full-resolution depth, ``Cloud.source``): the closest point
-  pairs of the two groups are joined by a line in the image, and the valid pixels on it are
-  back-projected. A pixel more than ``free_space_tau_m`` *behind* both clusters' planes
-  (farther along its ray) is space seen through the surface: a gap between two objects. The
-  groups are separated when every walked pair crosses at least ``free_space_min_pixels``
-  such pixels. Pixels in front of the planes are occluders (an object lying across a table
-  cut in pieces) and invalid pixels are unknown; neither counts.
-* **Appearance** (touching objects of one height, whose gap is below a pixel): two groups of
-  fewer than ``colour_max_points`` points each are separated when their median CIELAB
-  colours differ by more than ``colour_delta_e`` (ΔE*ab). Large groups (tables) are exempt,
-  so that shading across a table never splits it. **Off by default**: it helps the synthetic
-  scenes, whose objects are one colour each, but cuts a printed box face of the real lab
-  frames (the Cheez-It box of frame 0002) into a dozen clusters, one per patch of its
-  artwork; a median colour cannot tell a print from an object boundary.
-
+* **Free space along the seam** (needs the full-resolution depth, ``Cloud.source``): the
+  image line of each boundary pair is walked on the depth image and its valid pixels are
+  back-projected. A pixel more than τ *behind* both clusters' planes (farther along its ray)
+  is space seen through the surface: a gap between two objects. τ is ``free_space_tau_m`` or
+  ``free_space_sigmas`` σ(z) at that depth, whichever is larger. The groups are separated
+  when at least ``free_space_fraction`` of the walked lines cross ``free_space_min_pixels``
+  such pixels. One pixel is enough: a seam of 1-2 mm between two boxes is one pixel wide at
+  0.7 m, and a ray that falls into it sees the table 10 cm below, a depth no noise produces
+  on a continuous surface. Pixels in front of the planes are occluders (an object lying
+  across a table cut in pieces) and invalid pixels are unknown; neither counts.
+* **Step at the seam**: the points of the smaller group along the boundary are measured
+  against the planes of the other group's clusters they face. Where those planes are
+  parallel to the points' own (median angle under ``step_parallel_deg``), a share of
+  ``free_space_fraction`` of them off those planes by more than ``max(step_min_m,
+  step_sigmas σ(z))`` is a step: a tray or a thin book lying
+  on the table, a box a few millimetres taller than its neighbour, all within δ of one plane
+  for Algorithm 2. Only boundary pairs closer than ``adjacency_m`` count (a plane is not
+  extrapolated across a gap). No angle vetoes on its own: on validation frames the facing
+  planes of two clusters of one true surface differ by 44° or more at the 90th percentile
+  (cans, bowls, bags).
+* **Adjacency**: Algorithm 2's β (0.2 m) lets table pieces that clutter cuts apart join
+  again. It is kept for support surfaces only: unless one of the two groups spans
+  ``support_extent_m`` or more (its bounding-box diagonal), groups whose closest points are
+  more than ``adjacency_m`` apart stay apart (two box tops of one height with a taller
+  object between them, which free space cannot see past).
+* **Appearance** (opt-in, touching objects of one height whose gap is below a pixel): two
+  groups of fewer than ``colour_max_points`` points each are separated when their median
+  CIELAB colours differ by more than ``colour_delta_e`` (ΔE*ab). Large groups (tables) are
+  exempt, so that shading across a table never splits it. **Off by default**: it helps the
+  synthetic scenes, whose objects are mostly one colour each, but cuts a printed box face of
+  the real lab frames (the Cheez-It box of frame 0002) into a dozen clusters, one per patch of
+  its artwork; a median colour cannot tell a print from an object boundary.
 * **Appearance edge** (opt-in, ``edge``): the colour is compared where the groups meet, on
   the bands of points either side of their shared boundary, so that a print that runs across
   a cut between two sub-clusters of one face looks the same on both sides. Better than the
@@ -29,20 +49,24 @@ two tests, each against the input clusters' own planes, never a refit that drift
   clean enough to be the default: where the network's sub-clusters follow the print's own
   edges, a band test cuts there too.
 
-Every test only ever vetoes a merge the geometric tests allowed.
+Every test only ever vetoes a merge the geometric tests allowed; each depends only on the two
+sets of input clusters, so the fast and the literal merge still give one partition.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.geometry.cloud import valid_depth_mask
+from moransac_core.geometry.noise import DepthNoise
+from moransac_core.geometry.planes import orient_towards_origin
 
-__all__ = ['BoundaryConfig', 'BoundaryEvidence', 'rgb_to_lab']
+__all__ = ['BoundaryConfig', 'BoundaryEvidence', 'DepthSeams', 'SeamSplit', 'cluster_noise',
+           'rgb_to_lab', 'split_at_seams']
 
 _TREE_POINTS = 4096
 """A group's points in the kd-tree of the closest-pair search are sampled down to this."""
@@ -50,20 +74,56 @@ _TREE_POINTS = 4096
 _QUERY_POINTS = 1024
 """The other group's points that query it are sampled down to this."""
 
+_HOLE_WINDOW_PX = 11
+_HOLE_DENSITY_MAX = 0.25
+"""A thin hole is a seam only where fewer than this share of the pixels of the
+``_HOLE_WINDOW_PX`` square around it are holes (a seam of 1-2 pixels fills 9-18 %)."""
+
+_MIN_STEP_PAIRS = 3
+"""The step test decides only on at least this many close boundary pairs."""
+
 
 @dataclass(frozen=True)
 class BoundaryConfig:
     """
-    The boundary tests of the merge (lengths in metres).
+    The boundary tests of the merge (lengths in metres; see the module docstring).
 
     Attributes
     ----------
-    free_space : Veto a merge when the image line between the groups' closest points
-        crosses free space (needs the frame's depth image).
-    free_space_tau_m : A pixel is free space when it lies more than this behind both
-        clusters' planes.
+    boundary_band_m : The boundary pairs are the smaller group's points closer to the other
+        group than the groups' closest distance plus this.
+    seam_split : Before the merge, cut each input cluster where a seam of the depth image
+        crosses it (:func:`split_at_seams`; needs the frame's depth image).
+    free_space : Veto a merge when the image lines of the boundary pairs cross free space
+        (needs the frame's depth image).
+    free_space_tau_m : A pixel is free space when it lies more than this (or
+        ``free_space_sigmas`` σ, if larger) behind both clusters' planes; σ is the larger
+        of the two clusters' noise (:func:`cluster_noise`).
+    free_space_sigmas : See ``free_space_tau_m``.
     free_space_min_pixels : Free-space pixels a line needs to count as crossing a gap.
-    free_space_pairs : Closest point pairs walked; all must cross a gap for a veto.
+    free_space_pairs : Boundary pairs whose lines are walked (at most).
+    free_space_fraction : The share of walked lines that must cross a gap for a veto.
+    seam_hole_px : An invalid pixel in a run of at most this many along its row or column is
+        a seam too (depth cameras lose most pixels of a narrow gap); 0: holes never count.
+        Wider runs are unknown (the stereo shadow beside an object on a table).
+    step : Veto a merge across a step at the boundary.
+    step_min_m : Where at least ``free_space_fraction`` of the close boundary pairs lie more
+        than this (or ``step_sigmas`` σ(z), if larger) off the facing planes, there is a step.
+    step_sigmas : See ``step_min_m``.
+    split_jump_sigmas : The seam split also cuts a link whose ends differ in height above
+        their cluster's plane by more than this many times the noise of a difference,
+        ``√2 σ(z)`` of the camera. A few links of a smooth surface are cut too (1 % at 2.5),
+        far too few to cut it apart; the links up a step are nearly all cut.
+    step_parallel_deg : The step test decides only where the facing planes are parallel
+        within this median angle (curved surfaces and creases are left to Algorithm 2).
+    adjacency : Veto a merge of two groups farther apart than ``adjacency_m`` unless one is a
+        support surface.
+    adjacency_m : Groups whose closest points are nearer are adjacent; the step test uses
+        only boundary pairs nearer than this.
+    support_extent_m : A group whose bounding-box diagonal is at least this is a support
+        surface, which merges over Algorithm 2's β.
+    noise : The depth camera's σ(z) (:class:`~moransac_core.geometry.noise.DepthNoise`),
+        the least noise a cluster is taken to have at its depth.
     colour : Veto a merge of two small groups of different colour (off: it splits printed
         faces of real objects, see the module docstring).
     colour_delta_e : Median CIELAB colours further apart than this (ΔE*ab) differ.
@@ -76,10 +136,24 @@ class BoundaryConfig:
 
     """
 
+    boundary_band_m: float = 0.01
+    seam_split: bool = True
     free_space: bool = True
-    free_space_tau_m: float = 0.01
-    free_space_min_pixels: int = 2
-    free_space_pairs: int = 3
+    free_space_tau_m: float = 0.004
+    free_space_sigmas: float = 4.0
+    free_space_min_pixels: int = 1
+    free_space_pairs: int = 16
+    free_space_fraction: float = 0.3
+    seam_hole_px: int = 3
+    step: bool = True
+    step_min_m: float = 0.004
+    step_sigmas: float = 1.5
+    step_parallel_deg: float = 8.0
+    split_jump_sigmas: float = 2.5
+    adjacency: bool = True
+    adjacency_m: float = 0.03
+    support_extent_m: float = 0.25
+    noise: DepthNoise = field(default_factory=DepthNoise)
     colour: bool = False
     colour_delta_e: float = 8.0
     colour_max_points: int = 4000
@@ -88,21 +162,29 @@ class BoundaryConfig:
     edge_min_points: int = 10
 
     def __post_init__(self) -> None:
-        for name in ('free_space', 'colour', 'edge'):
+        for name in ('seam_split', 'free_space', 'step', 'adjacency', 'colour', 'edge'):
             if not isinstance(getattr(self, name), bool):
                 fail(self, name, 'a bool')
-        for name in ('free_space_tau_m', 'colour_delta_e', 'edge_band_m'):
+        for name in ('boundary_band_m', 'free_space_tau_m', 'free_space_sigmas', 'step_min_m',
+                     'step_sigmas', 'step_parallel_deg', 'split_jump_sigmas', 'adjacency_m',
+                     'support_extent_m', 'colour_delta_e', 'edge_band_m'):
             if not (is_number(getattr(self, name)) and getattr(self, name) > 0):
                 fail(self, name, 'a finite number > 0')
+        if not (is_number(self.free_space_fraction) and 0 < self.free_space_fraction <= 1):
+            fail(self, 'free_space_fraction', 'in (0, 1]')
+        if not (is_int(self.seam_hole_px) and self.seam_hole_px >= 0):
+            fail(self, 'seam_hole_px', 'an int >= 0')
         for name in ('free_space_min_pixels', 'free_space_pairs', 'colour_max_points',
                      'edge_min_points'):
             if not (is_int(getattr(self, name)) and getattr(self, name) >= 1):
                 fail(self, name, 'an int >= 1')
+        if not isinstance(self.noise, DepthNoise):
+            fail(self, 'noise', 'a DepthNoise')
 
     @property
     def enabled(self) -> bool:
         """Whether any test is on."""
-        return self.free_space or self.colour or self.edge
+        return self.free_space or self.step or self.adjacency or self.colour or self.edge
 
 
 def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
@@ -125,6 +207,95 @@ def _at_most(indices: np.ndarray, limit: int, rng: np.random.Generator) -> np.nd
     return indices[rng.choice(len(indices), limit, replace=False)]
 
 
+def cluster_noise(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
+                  noise: DepthNoise | None = None) -> np.ndarray:
+    """
+    The depth noise σ (K,) of each cluster, metres: measured, never below the camera's σ(z).
+
+    The robust spread (1.4826 x the median absolute residual) of the cluster's points about
+    its plane, or ``noise.sigma_m`` at the cluster's median depth if that is larger; clusters
+    without points get the floor. Measured, because the noise also grows with the incidence
+    angle and differs from camera to camera, and the thresholds that use it (free space,
+    step) must hold on every surface of the frame.
+    """
+    noise = noise if noise is not None else DepthNoise()
+    xyz = np.asarray(xyz, dtype=np.float64)
+    labels = np.asarray(labels, np.int64)
+    planes = np.asarray(planes, dtype=np.float64)
+    count = len(planes)
+    sigma = np.full(count, noise.floor_m)
+    inside = np.flatnonzero(labels >= 0)
+    if not len(inside) or not count:
+        return sigma
+    own = labels[inside]
+    residual = np.abs(np.einsum('ni,ni->n', xyz[inside], planes[own, :3]) + planes[own, 3])
+    order = np.argsort(own, kind='stable')
+    own, residual, depth = own[order], residual[order], xyz[inside[order], 2]
+    starts = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])
+    for start, end in zip(starts, np.r_[starts[1:], len(own)], strict=True):
+        k = int(own[start])
+        spread = 1.4826 * float(np.median(residual[start:end]))
+        floor = float(noise.sigma_m(np.median(depth[start:end])))
+        sigma[k] = max(spread, floor) if np.isfinite(spread) else floor
+    return sigma
+
+
+def _shifted(image: np.ndarray, offset: int, axis: int) -> np.ndarray:
+    """``image`` moved ``offset`` pixels along ``axis`` (out[i] = image[i - offset]), 0 filled."""
+    out = np.zeros_like(image)
+    source = [slice(None)] * 2
+    target = [slice(None)] * 2
+    if offset > 0:
+        source[axis], target[axis] = slice(None, -offset), slice(offset, None)
+    else:
+        source[axis], target[axis] = slice(-offset, None), slice(None, offset)
+    out[tuple(target)] = image[tuple(source)]
+    return out
+
+
+class DepthSeams:
+    """
+    One depth image prepared for the seam tests.
+
+    Attributes
+    ----------
+    depth : (H, W) float64 depth, 0 where invalid.
+    K : (3, 3) intrinsics.
+    thin_hole : (H, W) bool, invalid pixels in a run of at most ``seam_hole_px`` along their
+        row or their column, amid mostly valid depth: the holes a depth camera leaves in a
+        narrow gap between two objects. Wider runs (a stereo shadow) and holes among many
+        others (grazing incidence, a dark surface) are unknown.
+
+    """
+
+    def __init__(self, depth_m: np.ndarray, K: np.ndarray,
+                 config: BoundaryConfig | None = None) -> None:
+        from scipy.ndimage import uniform_filter
+
+        config = config if config is not None else BoundaryConfig()
+        depth = np.asarray(depth_m, dtype=np.float64)
+        if depth.ndim != 2:
+            raise ValueError(f'depth_m must be (H, W), got shape {depth.shape}')
+        self.depth = np.where(valid_depth_mask(depth), depth, 0.0)
+        self.K = np.asarray(K, dtype=np.float64)
+        hole = self.depth <= 0
+        longest = config.seam_hole_px
+        thin = np.zeros(hole.shape, bool)
+        if longest:
+            for axis in (0, 1):
+                # Steps to the nearest valid pixel backwards and forwards, capped past longest.
+                back = np.full(hole.shape, longest + 1)
+                ahead = np.full(hole.shape, longest + 1)
+                for step in range(longest, 0, -1):
+                    back[_shifted(~hole, step, axis)] = step
+                    ahead[_shifted(~hole, -step, axis)] = step
+                thin |= back + ahead - 1 <= longest
+        # Where holes are everywhere (grazing incidence, a dark or shiny surface) a thin run
+        # is no seam: only holes amid valid depth count.
+        density = uniform_filter(hole.astype(np.float32), _HOLE_WINDOW_PX, mode='nearest')
+        self.thin_hole = thin & hole & (density < _HOLE_DENSITY_MAX)
+
+
 class BoundaryEvidence:
     """
     The boundary tests on one cloud's clusters; :meth:`separated` is the merge's veto.
@@ -145,7 +316,8 @@ class BoundaryEvidence:
 
     def __init__(self, xyz: np.ndarray, rgb: np.ndarray, pixel_index: np.ndarray,
                  labels: np.ndarray, planes: np.ndarray, depth_m: np.ndarray | None,
-                 K: np.ndarray | None, config: BoundaryConfig | None = None) -> None:
+                 K: np.ndarray | None, config: BoundaryConfig | None = None,
+                 seams: DepthSeams | None = None) -> None:
         self.config = config if config is not None else BoundaryConfig()
         self.xyz = np.asarray(xyz, dtype=np.float64)
         self.planes = np.asarray(planes, dtype=np.float64)
@@ -161,11 +333,11 @@ class BoundaryEvidence:
                     else None)
         self.depth = None
         if depth_m is not None and K is not None and self.config.free_space:
-            depth = np.asarray(depth_m, dtype=np.float64)
-            self.depth = np.where(valid_depth_mask(depth), depth, 0.0)
-            self.K = np.asarray(K, dtype=np.float64)
-            width = depth.shape[1]
-            self.v, self.u = np.divmod(np.asarray(pixel_index, np.int64), width)
+            if seams is None:
+                seams = DepthSeams(depth_m, K, self.config)
+            self.depth, self.K, self.thin_hole = seams.depth, seams.K, seams.thin_hole
+            self.v, self.u = np.divmod(np.asarray(pixel_index, np.int64), self.depth.shape[1])
+        self.sigma = cluster_noise(self.xyz, labels, self.planes, self.config.noise)
 
     def _points(self, clusters: np.ndarray) -> np.ndarray:
         # Sorted: the same groups give the same points, whatever order they merged in.
@@ -187,7 +359,57 @@ class BoundaryEvidence:
                 return True
         if config.edge and self._edge(a, b):
             return True
-        return self.depth is not None and self._free_space(a, b)
+        if not ((config.free_space and self.depth is not None) or config.step
+                or config.adjacency):
+            return False
+        pairs = self._boundary_pairs(a, b)
+        if config.adjacency and self._apart(a, b, pairs):
+            return True
+        if config.step and self._step(pairs):
+            return True
+        return config.free_space and self.depth is not None and self._free_space(pairs)
+
+    def _boundary_pairs(self, a: np.ndarray, b: np.ndarray) -> _Pairs:
+        """Points of the smaller group where the groups meet, each with its nearest other."""
+        config = self.config
+        small, large = (a, b) if len(a) <= len(b) else (b, a)
+        rng = np.random.default_rng(len(small) * 7919 + len(large))
+        large = _at_most(large, _TREE_POINTS, rng)
+        small = _at_most(small, _QUERY_POINTS, rng)
+        distance, nearest = cKDTree(self.xyz[large]).query(self.xyz[small], k=1)
+        closest = float(distance.min())
+        near = np.flatnonzero(distance <= closest + config.boundary_band_m)
+        return _Pairs(small[near], large[nearest[near]], distance[near], closest)
+
+    def _apart(self, a: np.ndarray, b: np.ndarray, pairs: _Pairs) -> bool:
+        """Whether two groups that are no support surface are farther apart than adjacent."""
+        config = self.config
+        if pairs.closest <= config.adjacency_m:
+            return False
+        return all(float(np.linalg.norm(np.ptp(self.xyz[g], axis=0))) < config.support_extent_m
+                   for g in (a, b))
+
+    def _step(self, pairs: _Pairs) -> bool:
+        """Whether the boundary points lie off the facing planes, which are parallel: a step."""
+        config = self.config
+        close = pairs.distance <= config.adjacency_m
+        if np.count_nonzero(close) < _MIN_STEP_PAIRS:
+            return False
+        points, facing = pairs.own[close], pairs.other[close]
+        own_planes = self.planes[self.labels[points]]
+        other_planes = self.planes[self.labels[facing]]
+        cosine = float(np.median(np.abs(np.einsum('ni,ni->n', own_planes[:, :3],
+                                                  other_planes[:, :3]))))
+        if np.degrees(np.arccos(min(cosine, 1.0))) >= config.step_parallel_deg:
+            return False
+        xyz = self.xyz[points]
+        offset = np.abs(np.einsum('ni,ni->n', xyz, other_planes[:, :3]) + other_planes[:, 3])
+        # The camera's σ(z), not the clusters' measured spread: a cluster still straddling
+        # the step has the step in its spread.
+        limit = np.maximum(config.step_min_m, config.step_sigmas * config.noise.sigma_m(xyz[:, 2]))
+        # A share, not a median: a small piece that already bridges the step (a fragment
+        # of the tray merged into the table) holds only a few of the pairs.
+        return float(np.mean(offset > limit)) >= config.free_space_fraction
 
     def _edge(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the colour changes at the boundary: the bands either side differ."""
@@ -206,18 +428,28 @@ class BoundaryEvidence:
             self.xyz[side], k=1, distance_upper_bound=self.config.edge_band_m)
         return side[np.isfinite(distance)]
 
-    def _free_space(self, a: np.ndarray, b: np.ndarray) -> bool:
+    def _free_space(self, pairs: _Pairs) -> bool:
+        """Whether enough boundary lines cross free space."""
         config = self.config
-        small, large = (a, b) if len(a) <= len(b) else (b, a)
-        rng = np.random.default_rng(len(small) * 7919 + len(large))
-        large = _at_most(large, _TREE_POINTS, rng)
-        small = _at_most(small, _QUERY_POINTS, rng)
-        distance, nearest = cKDTree(self.xyz[large]).query(self.xyz[small], k=1)
-        pairs = np.argsort(distance, kind='stable')[:config.free_space_pairs]
-        return all(self._gap(int(small[i]), int(large[nearest[i]])) for i in pairs)
+        count = len(pairs.own)
+        walked = np.arange(count)
+        if count > config.free_space_pairs:  # spread along the boundary, deterministically
+            walked = np.linspace(0, count - 1, config.free_space_pairs).round().astype(int)
+        needed = max(1, int(np.ceil(config.free_space_fraction * len(walked) - 1e-9)))
+        crossed = 0
+        for left, i in enumerate(walked):
+            crossed += self._gap(int(pairs.own[i]), int(pairs.other[i]))
+            if crossed >= needed:
+                return True
+            if crossed + len(walked) - left - 1 < needed:
+                return False
+        return False
 
     def _gap(self, p: int, q: int) -> bool:
-        """Whether the image line from point ``p`` to point ``q`` crosses free space."""
+        """
+        Whether the image line from point ``p`` to point ``q`` crosses a gap: a pixel behind
+        both clusters' planes, or a thin hole on a line that crosses no occluder.
+        """
         config = self.config
         steps = int(max(abs(self.u[q] - self.u[p]), abs(self.v[q] - self.v[p])))
         if steps < 2:
@@ -227,14 +459,189 @@ class BoundaryEvidence:
         v = np.rint(self.v[p] + t * (self.v[q] - self.v[p])).astype(np.int64)
         z = self.depth[v, u]
         valid = z > 0
-        if valid.sum() < config.free_space_min_pixels:
+        thin_hole = bool(self.thin_hole[v, u].any())
+        if valid.sum() < config.free_space_min_pixels and not thin_hole:
             return False
         z, u, v = z[valid], u[valid], v[valid]
         K = self.K
         points = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], 1)
+        clusters = self.labels[[p, q]]
+        tau = max(config.free_space_tau_m, config.free_space_sigmas * float(
+            self.sigma[clusters].max()))
         behind = np.ones(len(z), bool)
-        for point in (p, q):
-            plane = self.planes[self.labels[point]]
+        in_front = np.ones(len(z), bool)
+        for k in clusters:
+            plane = self.planes[k]
             # Normals face the camera: the camera side is positive, behind is negative.
-            behind &= points @ plane[:3] + plane[3] < -config.free_space_tau_m
-        return int(behind.sum()) >= config.free_space_min_pixels
+            height = points @ plane[:3] + plane[3]
+            behind &= height < -tau
+            in_front &= height > tau
+        if int(behind.sum()) >= config.free_space_min_pixels:
+            return True
+        # The edge of an object between two table pieces has thin holes too: an occluder on
+        # the line means the holes are its edges, not a seam.
+        return thin_hole and not in_front.any()
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """Boundary pairs: ``own[i]`` of the smaller group, ``other[i]`` its nearest other point."""
+
+    own: np.ndarray
+    other: np.ndarray
+    distance: np.ndarray
+    closest: float
+
+
+_MIN_PIECE_POINTS = 10
+"""Pieces of a cut cluster with fewer points are left out of the merge."""
+
+_SPLIT_NEIGHBOURS = 6
+"""Each point is linked to this many nearest points (3-D) for the seam split."""
+
+_SPLIT_SAMPLES = 12
+"""Pixels sampled on each link's image line (a line of up to this many pixels is walked
+whole); longer links are not walked and do not connect."""
+
+
+@dataclass(frozen=True)
+class SeamSplit:
+    """
+    Input clusters cut at seams (:func:`split_at_seams`).
+
+    Attributes
+    ----------
+    labels : (N,) cluster of each point in [0, K'), -1 where the input was -1 or the point
+        fell into a piece of fewer than ``_MIN_PIECE_POINTS`` (such slivers along a seam
+        would bridge it in the merge; the finish reassigns their points).
+    planes : (K', 4) the plane of each piece: its input cluster's where the cluster stayed
+        whole, the piece's own least-squares plane where it was cut.
+    parent : (K',) the input cluster of each piece.
+
+    """
+
+    labels: np.ndarray
+    planes: np.ndarray
+    parent: np.ndarray
+
+
+def split_at_seams(xyz: np.ndarray, pixel_index: np.ndarray, labels: np.ndarray,
+                   planes: np.ndarray, depth_m: np.ndarray, K: np.ndarray,
+                   config: BoundaryConfig | None = None,
+                   seams: DepthSeams | None = None) -> SeamSplit:
+    """
+    Cut every cluster into the pieces that no seam of the depth image separates.
+
+    A sub-plane cluster (a nearest-seed cell, about 3 cm across) that lies on the tops of two
+    touching boxes of one height passes RANSAC as one plane, and no merge ever looks at the
+    seam inside it. Here each point is linked to its nearest points of the same cluster; a
+    link is cut when its image line on the full-resolution depth, or one of the two lines a
+    pixel either side of it, crosses a thin hole (:attr:`DepthSeams.thin_hole`: depth cameras
+    lose most pixels of a narrow gap) or a pixel more than τ behind the cluster's plane (the
+    sides of the boxes, or the table, seen through the gap; τ as for free space, from the
+    cluster's own noise). The pieces are the connected components of the links left. A hole
+    or a noisy pixel inside a surface cuts a few links but seldom a whole line of them, and a
+    piece cut off that way meets the same evidence in the merge, which asks for it on a share
+    of the lines along the boundary, not on one.
+
+    ``xyz`` (N, 3), ``pixel_index`` (N,) flat pixels of ``depth_m`` (H, W), ``labels`` (N,)
+    in [-1, K), ``planes`` (K, 4) facing the camera, ``K`` (3, 3) the intrinsics.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    config = config if config is not None else BoundaryConfig()
+    xyz = np.asarray(xyz, dtype=np.float64)
+    labels = np.asarray(labels, np.int64)
+    planes = np.asarray(planes, dtype=np.float64)
+    inside = np.flatnonzero(labels >= 0)
+    if len(inside) < 2:
+        return SeamSplit(labels.copy(), planes.copy(), np.arange(len(planes)))
+    seams = seams if seams is not None else DepthSeams(depth_m, K, config)
+    depth = seams.depth
+    height_px, width_px = depth.shape
+    v, u = np.divmod(np.asarray(pixel_index, np.int64)[inside], width_px)
+    k = min(_SPLIT_NEIGHBOURS + 1, len(inside))
+    _, neighbour = cKDTree(xyz[inside]).query(xyz[inside], k=k)
+    rows = np.repeat(np.arange(len(inside)), k - 1)
+    cols = neighbour[:, 1:].reshape(-1)
+    own = labels[inside]
+    link = own[rows] == own[cols]
+    rows, cols = rows[link], cols[link]
+    du, dv = u[cols] - u[rows], v[cols] - v[rows]
+    short = np.maximum(np.abs(du), np.abs(dv)) <= _SPLIT_SAMPLES
+    rows, cols, du, dv = rows[short], cols[short], du[short], dv[short]
+    sigma = cluster_noise(xyz, labels, planes, config.noise)
+    tau = np.maximum(config.free_space_tau_m, config.free_space_sigmas * sigma[own[rows]])
+    plane = planes[own[rows]]
+    camera = np.asarray(K, dtype=np.float64)
+    t = np.arange(1, _SPLIT_SAMPLES + 1) / (_SPLIT_SAMPLES + 1)
+    # The line and its two neighbours one pixel across it: a seam with a one-pixel break
+    # (a gap pixel that measured the top's own depth) still cuts.
+    across = np.abs(du) >= np.abs(dv)  # mostly horizontal: neighbours above and below
+    # A step along the link: its ends at heights above the plane that the camera's noise
+    # cannot explain (a tray or a box a few millimetres taller, inside RANSAC's band).
+    ends = np.einsum('ni,ni->n', xyz[inside[rows]] - xyz[inside[cols]], plane[:, :3])
+    jump = config.split_jump_sigmas * np.sqrt(2.0) * config.noise.sigma_m(xyz[inside[rows], 2])
+    cut = np.abs(ends) > jump
+    for shift in (0, -1, 1):
+        line_u = np.rint(u[rows, None] + t * du[:, None]).astype(np.int64)
+        line_v = np.rint(v[rows, None] + t * dv[:, None]).astype(np.int64)
+        line_v = np.clip(line_v + np.where(across, shift, 0)[:, None], 0, height_px - 1)
+        line_u = np.clip(line_u + np.where(across, 0, shift)[:, None], 0, width_px - 1)
+        z = depth[line_v, line_u]
+        points = np.stack([(line_u - camera[0, 2]) * z / camera[0, 0],
+                           (line_v - camera[1, 2]) * z / camera[1, 1], z], axis=-1)
+        height = np.einsum('nsi,ni->ns', points, plane[:, :3]) + plane[:, 3:4]
+        behind = (z > 0) & (height < -tau[:, None])
+        cut |= (seams.thin_hole[line_v, line_u] | behind).any(axis=1)
+    rows, cols = rows[~cut], cols[~cut]
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)),
+                       shape=(len(inside), len(inside)))
+    _, component = connected_components(graph, directed=False)
+    # A piece is a (cluster, component) pair; numbered by cluster, then first point.
+    key = own * (int(component.max()) + 1) + component
+    unique, first, piece = np.unique(key, return_index=True, return_inverse=True)
+    sizes = np.bincount(piece, minlength=len(unique))
+    order = np.lexsort((first, own[first]))
+    # A cluster that no seam crosses stays whole, whatever its size.
+    whole = np.bincount(own[first], minlength=len(planes))[own[first]] == 1
+    kept = order[(sizes[order] >= _MIN_PIECE_POINTS) | (whole[order] & (sizes[order] >= 3))]
+    number = np.full(len(unique), -1, np.int64)
+    number[kept] = np.arange(len(kept))
+    out = np.full(len(labels), -1, np.int64)
+    out[inside] = number[piece]
+    parent = own[first[kept]]
+    # Clusters with no piece left (all fragments too small) keep no row. A piece of
+    # a cluster that was cut gets its own least-squares plane: the cluster's RANSAC plane may
+    # lean across the step it straddled (both levels inside its band).
+    piece_planes = planes[parent].copy()
+    cut_apart = np.bincount(parent, minlength=len(planes))[parent] > 1
+    if cut_apart.any():
+        piece_planes[cut_apart] = _least_squares_planes(xyz, out, np.flatnonzero(cut_apart),
+                                                        piece_planes[cut_apart])
+    return SeamSplit(out, piece_planes, parent)
+
+
+def _least_squares_planes(xyz: np.ndarray, labels: np.ndarray, which: np.ndarray,
+                          fallback: np.ndarray) -> np.ndarray:
+    """Planes (len(which), 4) of the points labelled ``which``; ``fallback`` if degenerate."""
+    slot = np.full(int(labels.max(initial=-1)) + 2, -1, np.int64)
+    slot[which] = np.arange(len(which))
+    point_slot = slot[labels]  # labels -1 map to the last entry, -1
+    member = point_slot >= 0
+    index, points = point_slot[member], xyz[member]
+    count = np.bincount(index, minlength=len(which)).astype(np.float64)
+    centroid = np.zeros((len(which), 3))
+    np.add.at(centroid, index, points)
+    centroid /= np.maximum(count, 1)[:, None]
+    centred = points - centroid[index]
+    covariance = np.zeros((len(which), 3, 3))
+    np.add.at(covariance, index, np.einsum('ni,nj->nij', centred, centred))
+    values, vectors = np.linalg.eigh(covariance)
+    normal = vectors[:, :, 0]
+    planes = orient_towards_origin(np.column_stack(
+        [normal, -np.einsum('ni,ni->n', normal, centroid)]))
+    degenerate = (count < 3) | (values[:, 1] <= 1e-12 * np.maximum(values[:, 2], 1e-300))
+    planes[degenerate] = fallback[degenerate]
+    return planes

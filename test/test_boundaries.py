@@ -1,11 +1,18 @@
-"""Boundary evidence before a merge: free space on the depth image, colour of small groups."""
+"""Boundary evidence before a merge, each rule with the scene that needs it (issue 12)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from moransac_core.boundaries import BoundaryConfig, BoundaryEvidence, rgb_to_lab
+from moransac_core.boundaries import (
+    BoundaryConfig,
+    BoundaryEvidence,
+    DepthSeams,
+    cluster_noise,
+    rgb_to_lab,
+    split_at_seams,
+)
 from moransac_core.errors import ConfigError
 from moransac_core.geometry.cloud import rgbd_to_cloud
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
@@ -16,22 +23,22 @@ TOP_M = 0.7
 F_PX = 600.0
 
 
-def scene(boxes: list[tuple[int, int, int, int, tuple[int, int, int]]],
-          height: int = 120, width: int = 200,
-          table_rgb: tuple[int, int, int] = (120, 110, 100),
+def scene(boxes: list[tuple], height: int = 120, width: int = 200,
+          table_rgb: tuple[int, int, int] = (120, 110, 100), table_m: float = TABLE_M,
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """
-    A camera looking straight down at a table 0.8 m away; each box ``(v0, v1, u0, u1, rgb)``
-    a top 0.7 m away over rows v0:v1, columns u0:u1. Returns rgb, depth, K and the (H, W)
-    label image (0 table, i + 1 box i's top).
+    A camera looking straight down at a table ``table_m`` (0.8 m) away; each box
+    ``(v0, v1, u0, u1, rgb)``
+    a top 0.7 m away (or ``(v0, v1, u0, u1, rgb, depth_m)``) over rows v0:v1, columns u0:u1.
+    Returns rgb, depth, K and the (H, W) label image (0 table, i + 1 box i's top).
     """
     K = np.array([[F_PX, 0, width / 2], [0, F_PX, height / 2], [0, 0, 1]])
-    depth = np.full((height, width), TABLE_M, np.float32)
+    depth = np.full((height, width), table_m, np.float32)
     rgb = np.zeros((height, width, 3), np.uint8)
     rgb[:] = table_rgb
     label = np.zeros((height, width), np.int64)
-    for i, (v0, v1, u0, u1, colour) in enumerate(boxes):
-        depth[v0:v1, u0:u1] = TOP_M
+    for i, (v0, v1, u0, u1, colour, *top) in enumerate(boxes):
+        depth[v0:v1, u0:u1] = top[0] if top else TOP_M
         rgb[v0:v1, u0:u1] = colour
         label[v0:v1, u0:u1] = i + 1
     return rgb, depth, K, label
@@ -89,13 +96,185 @@ def test_one_top_cut_in_two_sub_clusters_is_no_boundary() -> None:
 
 
 def test_a_table_cut_by_an_object_in_front_is_no_boundary() -> None:
-    # The box between the two table pieces is in front of the table's plane: an occluder.
-    rgb, depth, K, image = scene([(0, 120, 80, 120, (40, 60, 200))])
-    pieces = np.where(image == 0, 1 + (np.arange(image.shape[1]) >= 100)[None, :], 0)
+    # The box between the two table pieces (each about 0.2 x 0.2 m, a support surface) is in
+    # front of the table's plane: an occluder, not free space; the pieces are 5 cm apart.
+    rgb, depth, K, image = scene([(0, 160, 160, 200, (40, 60, 200))], height=160, width=360)
+    pieces = np.where(image == 0, 1 + (np.arange(360) >= 180)[None, :], 0)
     ev, xyz, labels = evidence(rgb, depth, K, pieces, np.stack([table_plane(), table_plane()]))
     assert not ev.separated(np.array([0]), np.array([1]))
     assert merge_clusters(xyz, labels, np.stack([table_plane(), table_plane()]),
                           veto=ev.separated).num_groups == 1
+
+
+def test_a_table_cut_in_three_by_objects_is_one_surface_in_mo_ransac() -> None:
+    # Two boxes lying across the table, floor to ceiling of the image, cut it into three
+    # pieces; the pieces are 0.05 m apart, beyond adjacency, but a support surface merges
+    # over beta.
+    rgb, depth, K, image = scene([(0, 160, 110, 150, (40, 60, 200)),
+                                  (0, 160, 250, 290, (200, 200, 60))], height=160, width=400)
+    cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=20, num_points=16000,
+                          rng=np.random.default_rng(0))
+    segmenter = MORansacSegmenter(MORansacConfig(variant='fps-postprocess'))
+    labels = segmenter.segment(cloud).labels
+    table = image.reshape(-1)[cloud.pixel_index] == 0
+    u = cloud.pixel_index % 400
+    majority = [np.bincount(labels[table & piece]).argmax()
+                for piece in (u < 110, (u >= 150) & (u < 250), u >= 290)]
+    assert majority[0] == majority[1] == majority[2] != 0
+    assert np.mean(labels[table] == majority[0]) > 0.95
+
+
+def test_equal_height_tops_with_a_taller_object_between_stay_apart() -> None:
+    # Free space cannot see past the taller box between the two small tops (its pixels are
+    # in front of their plane); the tops are 7 cm apart, neither a support surface.
+    rgb, depth, K, image = scene([(40, 80, 30, 70, (200, 40, 40)),
+                                  (30, 90, 70, 130, (90, 90, 90), 0.6),
+                                  (40, 80, 130, 170, (200, 40, 40))])
+    clusters = np.where(image == 1, 1, np.where(image == 3, 2, 0))
+    planes = np.stack([top_plane(), top_plane()])
+    near, xyz, labels = evidence(rgb, depth, K, clusters, planes,
+                                 BoundaryConfig(adjacency=False))
+    assert not near.separated(np.array([0]), np.array([1]))
+    ev, _, _ = evidence(rgb, depth, K, clusters, planes)
+    assert ev.separated(np.array([0]), np.array([1]))
+    assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 2
+
+
+def seam_scene(leak_every: int = 7) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Two same-coloured tops of one height 1 mm apart, as a depth camera sees the gap: one
+    pixel column of holes or of the boxes' sides just below the tops (5-9 mm deeper), and
+    every ``leak_every``-th row a gap pixel that measured the tops' own depth.
+    """
+    rgb, depth, K, image = scene([(30, 90, 40, 100, (200, 40, 40)),
+                                  (30, 90, 101, 160, (200, 40, 40))])
+    rng = np.random.default_rng(3)
+    rows = np.arange(30, 90)
+    column = np.where(rng.random(len(rows)) < 0.5, 0.0, TOP_M + rng.uniform(0.005, 0.009,
+                                                                             len(rows)))
+    column[::leak_every] = TOP_M
+    depth[rows, 100] = column
+    image[rows, 100] = 0
+    rgb[rows, 100] = (200, 40, 40)
+    return rgb, depth, K, image
+
+
+def test_same_colour_boxes_1mm_apart_are_cut_at_the_seam() -> None:
+    rgb, depth, K, image = seam_scene()
+    cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=8)
+    box = image.reshape(-1)[cloud.pixel_index]
+    # One input cluster over both tops (a nearest-seed cell across the seam), as RANSAC
+    # passes it: coplanar.
+    labels = np.where(box > 0, 0, -1)
+    pieces = split_at_seams(cloud.xyz, cloud.pixel_index, labels, top_plane()[None], depth, K)
+    sides = []
+    for side in (pieces.labels[box == 1], pieces.labels[box == 2]):
+        # A point whose every link crosses the seam is left out (a piece under 3 points).
+        counts = np.bincount(side + 1)
+        assert counts[1:].max() > 0.97 * len(side)
+        sides.append(int(np.argmax(counts[1:])))
+    assert sides[0] != sides[1]
+    assert np.all(pieces.parent == 0)
+    # Each piece's own plane (least squares): the tops' plane, to float32 depth.
+    assert np.allclose(pieces.planes[sides], np.stack([top_plane(), top_plane()]), atol=1e-6)
+    # And the merge does not join them again: the lines across the seam cross its pixels.
+    ev = BoundaryEvidence(cloud.xyz, cloud.rgb, cloud.pixel_index, pieces.labels,
+                          pieces.planes, depth, K)
+    assert ev.separated(np.array([0]), np.array([1]))
+
+
+def test_same_colour_boxes_1mm_apart_stay_apart_in_mo_ransac() -> None:
+    rgb, depth, K, image = seam_scene()
+    cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=20, num_points=12000,
+                          rng=np.random.default_rng(0))
+    box = image.reshape(-1)[cloud.pixel_index]
+    tops = {}
+    for name, boundary in (('with', BoundaryConfig()),
+                           ('without', BoundaryConfig(seam_split=False, free_space=False))):
+        labels = MORansacSegmenter(MORansacConfig(variant='fps-postprocess',
+                                                  boundary=boundary)).segment(cloud).labels
+        tops[name] = [np.bincount(labels[box == i]).argmax() for i in (1, 2)]
+    assert tops['without'][0] == tops['without'][1]
+    assert tops['with'][0] != tops['with'][1]
+
+
+def test_holes_inside_a_surface_do_not_cut_it() -> None:
+    # One top with speckle holes, a wide stereo shadow beside it and a band at grazing
+    # incidence full of holes: none of these is a seam.
+    rgb, depth, K, image = scene([(20, 100, 40, 160, (200, 40, 40))])
+    rng = np.random.default_rng(5)
+    speckle = rng.random(depth.shape) < 0.004
+    depth[speckle] = 0.0
+    depth[20:100, 160:166] = 0.0  # the shadow: 6 pixels wide
+    band = (slice(40, 60), slice(60, 140))  # 40 % holes
+    depth[band] = np.where(rng.random((20, 80)) < 0.4, 0.0, depth[band])
+    seams = DepthSeams(depth, K)
+    assert not seams.thin_hole[20:100, 160:166].any()
+    assert not seams.thin_hole[45:55, 65:135].any()  # the band's inside: holes everywhere
+    assert seams.thin_hole[speckle & (image > 0)].mean() > 0.5  # speckle is thin ...
+    cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=8)
+    top = image.reshape(-1)[cloud.pixel_index] > 0
+    labels = np.where(top, 0, -1)
+    pieces = split_at_seams(cloud.xyz, cloud.pixel_index, labels, top_plane()[None], depth, K)
+    # ... but isolated: the top stays (almost all) one piece.
+    assert np.bincount(pieces.labels[top] + 1).max() > 0.98 * top.sum()
+
+
+def test_a_step_at_the_boundary_separates_a_tray_from_the_table() -> None:
+    # A tray 6 mm tall on a table 0.6 m away, its colour: within delta (8 mm) of the table's
+    # plane, so Algorithm 2 alone merges the two; the step along the tray's rim does not.
+    rgb, depth, K, image = scene([(30, 90, 50, 150, (120, 110, 100), 0.6 - 0.006)],
+                                 table_m=0.6)
+    rng = np.random.default_rng(1)
+    depth = (depth + rng.normal(0, 0.0008, depth.shape)).astype(np.float32)
+    clusters = np.where(image > 0, 1, 2)
+    planes = np.stack([np.array([0.0, 0.0, -1.0, 0.594]), np.array([0.0, 0.0, -1.0, 0.6])])
+    ev, xyz, labels = evidence(rgb, depth, K, clusters, planes)
+    assert ev.separated(np.array([0]), np.array([1]))
+    flat, _, _ = evidence(rgb, depth, K, clusters, planes, BoundaryConfig(step=False))
+    assert not flat.separated(np.array([0]), np.array([1]))
+    assert merge_clusters(xyz, labels, planes).num_groups == 1
+    assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 2
+    # No step inside one noisy surface: two halves of the table.
+    halves = np.where(np.arange(200)[None, :].repeat(120, 0) < 100, 1, 2)
+    flat_depth = (depth - np.where(image > 0, -0.006, 0.0)).astype(np.float32)
+    same, _, _ = evidence(rgb, flat_depth, K, halves, np.stack([planes[1], planes[1]]))
+    assert not same.separated(np.array([0]), np.array([1]))
+
+
+def test_the_seam_split_cuts_a_cluster_up_a_step() -> None:
+    # One sub-plane cluster straddling the tray's rim (both levels inside RANSAC's band) is
+    # cut along the rim: the links up the 6 mm step exceed the 4.2 mm the camera's noise
+    # explains at 0.6 m.
+    rgb, depth, K, image = scene([(30, 90, 50, 150, (120, 110, 100), 0.6 - 0.006)],
+                                 table_m=0.6)
+    rng = np.random.default_rng(1)
+    depth = (depth + rng.normal(0, 0.0008, depth.shape)).astype(np.float32)
+    cloud = rgbd_to_cloud(rgb, depth, K, normals_knn=8, num_points=4000,
+                          rng=np.random.default_rng(0))  # the pipeline's density: 1 in 6
+    tray = image.reshape(-1)[cloud.pixel_index] > 0
+    v, u = np.divmod(cloud.pixel_index, 200)
+    window = (v >= 15) & (v < 55) & (u >= 30) & (u < 80)  # across the tray's corner
+    labels = np.where(window, 0, -1)
+    pieces = split_at_seams(cloud.xyz, cloud.pixel_index, labels,
+                            np.array([[0.0, 0.0, -1.0, 0.597]]), depth, K)
+    on_tray = np.bincount(pieces.labels[window & tray] + 1).argmax() - 1
+    on_table = np.bincount(pieces.labels[window & ~tray] + 1).argmax() - 1
+    assert on_tray >= 0 and on_table >= 0 and on_tray != on_table
+    assert np.mean(pieces.labels[window & tray] == on_tray) > 0.9
+    assert np.mean(pieces.labels[window & ~tray] == on_table) > 0.9
+
+
+def test_cluster_noise_is_measured_and_never_below_the_camera() -> None:
+    rng = np.random.default_rng(0)
+    xyz = np.column_stack([rng.uniform(-0.1, 0.1, (2000, 2)), np.full(2000, 0.7)])
+    labels = np.repeat([0, 1], 1000)
+    xyz[1000:, 2] += rng.normal(0, 0.004, 1000)  # cluster 1: 4 mm of noise
+    planes = np.stack([top_plane(), top_plane()])
+    sigma = cluster_noise(xyz, labels, planes)
+    floor = BoundaryConfig().noise.sigma_m(0.7)
+    assert sigma[0] == pytest.approx(floor)
+    assert 0.0036 < sigma[1] < 0.0044  # 1000 samples: the robust spread within 10 %
 
 
 def test_touching_equal_height_tops_of_different_colours_are_separated_by_colour() -> None:
@@ -178,7 +357,10 @@ def test_without_a_depth_image_only_colour_can_veto() -> None:
 
 
 @pytest.mark.parametrize('changes', [{'free_space_tau_m': 0.0}, {'colour': 'yes'},
-                                     {'free_space_pairs': 0}, {'colour_delta_e': float('nan')}])
+                                     {'free_space_pairs': 0}, {'colour_delta_e': float('nan')},
+                                     {'free_space_fraction': 1.5}, {'seam_hole_px': -1},
+                                     {'seam_split': 1}, {'support_extent_m': -0.1},
+                                     {'noise': 0.001}])
 def test_bad_boundary_settings_are_refused(changes: dict) -> None:
     with pytest.raises(ConfigError, match=next(iter(changes))):
         BoundaryConfig(**changes)

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from moransac_core.boundaries import BoundaryEvidence
+from moransac_core.boundaries import BoundaryEvidence, DepthSeams, split_at_seams
 from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import orient_towards_origin
@@ -462,14 +462,23 @@ class MORansacSegmenter:
             cfg.ransac_iterations, cfg.ransac_max_points, rng)
         lap('ransac')
         members = np.where(inliers, clusters.labels, -1)
+        cluster_part = clusters.part
+        source = cloud.source
+        seams = None
+        if source is not None and (cfg.boundary.seam_split or cfg.boundary.free_space):
+            seams = DepthSeams(source.depth_m, source.K, cfg.boundary)
+        if cfg.boundary.seam_split and seams is not None:
+            pieces = split_at_seams(xyz, cloud.pixel_index, members, planes, source.depth_m,
+                                    source.K, cfg.boundary, seams)
+            members, planes = pieces.labels, pieces.planes
+            cluster_part = cluster_part[pieces.parent]
         veto = None
         if cfg.boundary.enabled:
-            source = cloud.source
             veto = BoundaryEvidence(
                 xyz, cloud.rgb, cloud.pixel_index, members, planes,
                 None if source is None else source.depth_m,
-                None if source is None else source.K, cfg.boundary).separated
-        merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=clusters.part,
+                None if source is None else source.K, cfg.boundary, seams).separated
+        merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=cluster_part,
                                 veto=veto)
         groups = merged.relabel(members)
         lap('merge')
