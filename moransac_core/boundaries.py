@@ -35,6 +35,11 @@ merged group's refit, which drifts as a group grows:
   ``support_extent_m`` or more (its bounding-box diagonal), groups whose closest points are
   more than ``adjacency_m`` apart stay apart (two box tops of one height with a taller
   object between them, which free space cannot see past).
+* **A faint seam and a colour edge**: where the seam is seen on some lines
+  (``colour_seam_fraction``, 10 %) but fewer than free space asks for, the colours of the
+  bands either side of the boundary decide (the ``edge`` test below): touching boxes of one
+  height whose gap is narrower than a pixel on most rows. A print on one face changes colour
+  without any seam, so it never vetoes there.
 * **Appearance** (opt-in, touching objects of one height whose gap is below a pixel): two
   groups of fewer than ``colour_max_points`` points each are separated when their median
   CIELAB colours differ by more than ``colour_delta_e`` (ΔE*ab). Large groups (tables) are
@@ -124,6 +129,11 @@ class BoundaryConfig:
         surface, which merges over Algorithm 2's β.
     noise : The depth camera's σ(z) (:class:`~moransac_core.geometry.noise.DepthNoise`),
         the least noise a cluster is taken to have at its depth.
+    colour_seam : Veto a merge where a faint seam (at least ``colour_seam_fraction`` of the
+        walked lines cross a gap, fewer than ``free_space_fraction``) and a change of colour
+        at the boundary (the ``edge`` test) meet: touching objects whose gap is below a
+        pixel on most lines. A print inside one face changes colour with no seam.
+    colour_seam_fraction : See ``colour_seam``.
     colour : Veto a merge of two small groups of different colour (off: it splits printed
         faces of real objects, see the module docstring).
     colour_delta_e : Median CIELAB colours further apart than this (ΔE*ab) differ.
@@ -154,6 +164,8 @@ class BoundaryConfig:
     adjacency_m: float = 0.03
     support_extent_m: float = 0.25
     noise: DepthNoise = field(default_factory=DepthNoise)
+    colour_seam: bool = True
+    colour_seam_fraction: float = 0.1
     colour: bool = False
     colour_delta_e: float = 8.0
     colour_max_points: int = 4000
@@ -162,7 +174,8 @@ class BoundaryConfig:
     edge_min_points: int = 10
 
     def __post_init__(self) -> None:
-        for name in ('seam_split', 'free_space', 'step', 'adjacency', 'colour', 'edge'):
+        for name in ('seam_split', 'free_space', 'step', 'adjacency', 'colour_seam', 'colour',
+                     'edge'):
             if not isinstance(getattr(self, name), bool):
                 fail(self, name, 'a bool')
         for name in ('boundary_band_m', 'free_space_tau_m', 'free_space_sigmas', 'step_min_m',
@@ -172,6 +185,9 @@ class BoundaryConfig:
                 fail(self, name, 'a finite number > 0')
         if not (is_number(self.free_space_fraction) and 0 < self.free_space_fraction <= 1):
             fail(self, 'free_space_fraction', 'in (0, 1]')
+        if not (is_number(self.colour_seam_fraction)
+                and 0 < self.colour_seam_fraction <= self.free_space_fraction):
+            fail(self, 'colour_seam_fraction', 'in (0, free_space_fraction]')
         if not (is_int(self.seam_hole_px) and self.seam_hole_px >= 0):
             fail(self, 'seam_hole_px', 'an int >= 0')
         for name in ('free_space_min_pixels', 'free_space_pairs', 'colour_max_points',
@@ -328,9 +344,8 @@ class BoundaryEvidence:
         bounds = np.concatenate([[0], np.cumsum(np.bincount(labels[inside],
                                                             minlength=len(planes)))])
         self.members = [order[bounds[k]:bounds[k + 1]] for k in range(len(planes))]
-        # CIELAB only for the colour tests, which are off by default: not on every frame.
         self.lab = (rgb_to_lab(np.asarray(rgb)) if self.config.colour or self.config.edge
-                    else None)
+                    or self.config.colour_seam else None)
         self.depth = None
         if depth_m is not None and K is not None and self.config.free_space:
             if seams is None:
@@ -367,7 +382,17 @@ class BoundaryEvidence:
             return True
         if config.step and self._step(pairs):
             return True
-        return config.free_space and self.depth is not None and self._free_space(pairs)
+        if not (config.free_space and self.depth is not None):
+            return False
+        if not config.colour_seam:
+            return self._seam_share(pairs, config.free_space_fraction) >= (
+                config.free_space_fraction)
+        share = self._seam_share(pairs, config.colour_seam_fraction)
+        if share >= config.free_space_fraction:
+            return True
+        # A faint seam (a gap narrower than a pixel, seen on a few lines) and a change of
+        # colour across it: two touching objects. A print on one face has no seam at all.
+        return share >= config.colour_seam_fraction and self._edge(a, b)
 
     def _boundary_pairs(self, a: np.ndarray, b: np.ndarray) -> _Pairs:
         """Points of the smaller group where the groups meet, each with its nearest other."""
@@ -428,22 +453,25 @@ class BoundaryEvidence:
             self.xyz[side], k=1, distance_upper_bound=self.config.edge_band_m)
         return side[np.isfinite(distance)]
 
-    def _free_space(self, pairs: _Pairs) -> bool:
-        """Whether enough boundary lines cross free space."""
+    def _seam_share(self, pairs: _Pairs, least: float) -> float:
+        """
+        The share of the walked boundary lines that cross a gap; once it is sure to stay
+        under ``least``, the walk stops and returns the share so far (also under it).
+        """
         config = self.config
         count = len(pairs.own)
         walked = np.arange(count)
         if count > config.free_space_pairs:  # spread along the boundary, deterministically
             walked = np.linspace(0, count - 1, config.free_space_pairs).round().astype(int)
-        needed = max(1, int(np.ceil(config.free_space_fraction * len(walked) - 1e-9)))
+        if not len(walked):
+            return 0.0
+        needed = max(1, int(np.ceil(least * len(walked) - 1e-9)))
         crossed = 0
         for left, i in enumerate(walked):
             crossed += self._gap(int(pairs.own[i]), int(pairs.other[i]))
-            if crossed >= needed:
-                return True
             if crossed + len(walked) - left - 1 < needed:
-                return False
-        return False
+                break
+        return crossed / len(walked)
 
     def _gap(self, p: int, q: int) -> bool:
         """
@@ -464,16 +492,17 @@ class BoundaryEvidence:
             return False
         z, u, v = z[valid], u[valid], v[valid]
         K = self.K
-        points = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], 1)
+        ray_x, ray_y = (u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]
         clusters = self.labels[[p, q]]
         tau = max(config.free_space_tau_m, config.free_space_sigmas * float(
             self.sigma[clusters].max()))
         behind = np.ones(len(z), bool)
         in_front = np.ones(len(z), bool)
         for k in clusters:
-            plane = self.planes[k]
-            # Normals face the camera: the camera side is positive, behind is negative.
-            height = points @ plane[:3] + plane[3]
+            n = self.planes[k]
+            # Height above the plane of the pixel's back-projection, z (n . ray) + d; normals
+            # face the camera: the camera side is positive, behind is negative.
+            height = z * (n[0] * ray_x + n[1] * ray_y + n[2]) + n[3]
             behind &= height < -tau
             in_front &= height > tau
         if int(behind.sum()) >= config.free_space_min_pixels:
@@ -567,34 +596,46 @@ def split_at_seams(xyz: np.ndarray, pixel_index: np.ndarray, labels: np.ndarray,
     cols = neighbour[:, 1:].reshape(-1)
     own = labels[inside]
     link = own[rows] == own[cols]
-    rows, cols = rows[link], cols[link]
+    # Each link once (a pair can be in both points' lists).
+    pair = np.unique(np.sort(np.column_stack([rows[link], cols[link]]), axis=1), axis=0)
+    rows, cols = pair[:, 0], pair[:, 1]
     du, dv = u[cols] - u[rows], v[cols] - v[rows]
-    short = np.maximum(np.abs(du), np.abs(dv)) <= _SPLIT_SAMPLES
-    rows, cols, du, dv = rows[short], cols[short], du[short], dv[short]
+    length = np.maximum(np.abs(du), np.abs(dv))
+    short = length <= _SPLIT_SAMPLES
+    rows, cols, du, dv, length = rows[short], cols[short], du[short], dv[short], length[short]
     sigma = cluster_noise(xyz, labels, planes, config.noise)
-    tau = np.maximum(config.free_space_tau_m, config.free_space_sigmas * sigma[own[rows]])
     plane = planes[own[rows]]
-    camera = np.asarray(K, dtype=np.float64)
-    t = np.arange(1, _SPLIT_SAMPLES + 1) / (_SPLIT_SAMPLES + 1)
-    # The line and its two neighbours one pixel across it: a seam with a one-pixel break
-    # (a gap pixel that measured the top's own depth) still cuts.
-    across = np.abs(du) >= np.abs(dv)  # mostly horizontal: neighbours above and below
     # A step along the link: its ends at heights above the plane that the camera's noise
     # cannot explain (a tray or a box a few millimetres taller, inside RANSAC's band).
     ends = np.einsum('ni,ni->n', xyz[inside[rows]] - xyz[inside[cols]], plane[:, :3])
     jump = config.split_jump_sigmas * np.sqrt(2.0) * config.noise.sigma_m(xyz[inside[rows], 2])
     cut = np.abs(ends) > jump
-    for shift in (0, -1, 1):
-        line_u = np.rint(u[rows, None] + t * du[:, None]).astype(np.int64)
-        line_v = np.rint(v[rows, None] + t * dv[:, None]).astype(np.int64)
-        line_v = np.clip(line_v + np.where(across, shift, 0)[:, None], 0, height_px - 1)
-        line_u = np.clip(line_u + np.where(across, 0, shift)[:, None], 0, width_px - 1)
-        z = depth[line_v, line_u]
-        points = np.stack([(line_u - camera[0, 2]) * z / camera[0, 0],
-                           (line_v - camera[1, 2]) * z / camera[1, 1], z], axis=-1)
-        height = np.einsum('nsi,ni->ns', points, plane[:, :3]) + plane[:, 3:4]
-        behind = (z > 0) & (height < -tau[:, None])
-        cut |= (seams.thin_hole[line_v, line_u] | behind).any(axis=1)
+    tau = np.maximum(config.free_space_tau_m, config.free_space_sigmas * sigma[own[rows]])
+    camera = np.asarray(K, dtype=np.float64)
+    fx, fy, cx, cy = camera[0, 0], camera[1, 1], camera[0, 2], camera[1, 2]
+    # The line and its two neighbours one pixel across it: a seam with a one-pixel break
+    # (a gap pixel that measured the top's own depth) still cuts. Links are walked in
+    # groups of one length, each pixel on them once.
+    for steps in np.unique(length[~cut]):
+        walk = np.flatnonzero(~cut & (length == steps))
+        t = np.arange(0, int(steps) + 1) / max(int(steps), 1)  # the ends too (their sides)
+        mostly_across = np.abs(du[walk]) >= np.abs(dv[walk])  # horizontal: shift up/down
+        line_u0 = np.rint(u[rows[walk], None] + t * du[walk, None]).astype(np.int64)
+        line_v0 = np.rint(v[rows[walk], None] + t * dv[walk, None]).astype(np.int64)
+        n = plane[walk]
+        crossed = np.zeros(len(walk), bool)
+        for shift in (0, -1, 1):
+            line_v = np.clip(line_v0 + np.where(mostly_across, shift, 0)[:, None], 0,
+                             height_px - 1)
+            line_u = np.clip(line_u0 + np.where(mostly_across, 0, shift)[:, None], 0,
+                             width_px - 1)
+            z = depth[line_v, line_u]
+            # Height above the plane of the pixel's back-projection, z (n . ray) + d.
+            height = z * (n[:, 0, None] * (line_u - cx) / fx + n[:, 1, None] * (line_v - cy)
+                          / fy + n[:, 2, None]) + n[:, 3, None]
+            behind = (z > 0) & (height < -tau[walk, None])
+            crossed |= (seams.thin_hole[line_v, line_u] | behind).any(axis=1)
+        cut[walk] = crossed
     rows, cols = rows[~cut], cols[~cut]
     graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)),
                        shape=(len(inside), len(inside)))

@@ -290,6 +290,26 @@ def test_touching_equal_height_tops_of_different_colours_are_separated_by_colour
     assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 2
 
 
+def test_a_faint_seam_with_a_colour_edge_separates_touching_boxes() -> None:
+    # Touching tops of two colours whose gap a ray hits on one row in six (holes there): too
+    # faint for free space alone, but with the colour edge across it, two objects.
+    rgb, depth, K, image = scene([(30, 90, 40, 100, (200, 40, 40)),
+                                  (30, 90, 100, 160, (40, 60, 200))])
+    depth[30:90:6, 100] = 0.0
+    clusters = np.where(image > 0, image, 0)
+    planes = np.stack([top_plane(), top_plane()])
+    ev, xyz, labels = evidence(rgb, depth, K, clusters, planes)
+    assert ev.separated(np.array([0]), np.array([1]))
+    assert merge_clusters(xyz, labels, planes, veto=ev.separated).num_groups == 2
+    geometry_only, _, _ = evidence(rgb, depth, K, clusters, planes,
+                                   BoundaryConfig(colour_seam=False))
+    assert not geometry_only.separated(np.array([0]), np.array([1]))
+    # One colour either side: the same faint seam is not enough.
+    rgb[image > 0] = (200, 40, 40)
+    same, _, _ = evidence(rgb, depth, K, clusters, planes)
+    assert not same.separated(np.array([0]), np.array([1]))
+
+
 def test_a_printed_face_stays_one_surface_by_default() -> None:
     # One top with four patches of artwork, cut into sub-clusters along the patches: no gap,
     # so the default evidence (free space only) never vetoes. The colour test would, which is
@@ -360,6 +380,7 @@ def test_without_a_depth_image_only_colour_can_veto() -> None:
                                      {'free_space_pairs': 0}, {'colour_delta_e': float('nan')},
                                      {'free_space_fraction': 1.5}, {'seam_hole_px': -1},
                                      {'seam_split': 1}, {'support_extent_m': -0.1},
+                                     {'colour_seam_fraction': 0.5},
                                      {'noise': 0.001}])
 def test_bad_boundary_settings_are_refused(changes: dict) -> None:
     with pytest.raises(ConfigError, match=next(iter(changes))):
