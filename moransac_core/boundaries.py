@@ -597,8 +597,9 @@ def split_at_seams(xyz: np.ndarray, pixel_index: np.ndarray, labels: np.ndarray,
     own = labels[inside]
     link = own[rows] == own[cols]
     # Each link once (a pair can be in both points' lists).
-    pair = np.unique(np.sort(np.column_stack([rows[link], cols[link]]), axis=1), axis=0)
-    rows, cols = pair[:, 0], pair[:, 1]
+    low, high = np.minimum(rows[link], cols[link]), np.maximum(rows[link], cols[link])
+    pair = np.unique(low * len(inside) + high)
+    rows, cols = np.divmod(pair, len(inside))
     du, dv = u[cols] - u[rows], v[cols] - v[rows]
     length = np.maximum(np.abs(du), np.abs(dv))
     short = length <= _SPLIT_SAMPLES
