@@ -60,8 +60,9 @@ Boundary evidence
 ``veto(clusters_a, clusters_b)``, when given, is asked about every pair that passes both
 tests, with the input cluster ids of the two groups; True forbids that merge (until either
 group changes). MO-RANSAC passes :meth:`~moransac_core.boundaries.BoundaryEvidence
-.separated`: free space on the depth image between the groups (and, opt-in, the colours of
-small groups). Both twins call it at the same point, so they still give one partition.
+.separated`: free space or a seam along the groups' boundary on the depth image, a step, no
+adjacency between two small groups, a faint seam with a colour edge (and, opt-in, the median
+colours of small groups). Both twins call it at the same point, so they still give one partition.
 
 Cost
 ----

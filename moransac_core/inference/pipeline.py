@@ -14,11 +14,14 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     One plane per sub-plane cluster by RANSAC on its original points, all clusters in one
     batch (:func:`~moransac_core.ransac.ransac_planes_batched`).
 ``merge``
-    Algorithm 2 on the clusters' inliers, within each part, then across parts
-    (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``); a merge the two
-    tests allow is still vetoed where the boundary evidence finds free space between the
-    groups on the frame's depth image (:mod:`moransac_core.boundaries`,
-    ``MORansacConfig.boundary``; its colour test is opt-in).
+    Each cluster's inliers are first cut where a seam of the frame's depth image crosses
+    them (:func:`~moransac_core.boundaries.split_at_seams`: a sub-plane cluster over two
+    touching boxes of one height). Then Algorithm 2 on the pieces, within each part, then
+    across parts (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``); a merge
+    its two tests allow is still vetoed where the boundary evidence separates the groups
+    (:mod:`moransac_core.boundaries`, ``MORansacConfig.boundary``: free space along their
+    boundary, a step, adjacency for groups that are no support surface, a faint seam with a
+    colour edge).
 ``finish``
     Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
 
