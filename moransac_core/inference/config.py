@@ -51,7 +51,8 @@ class MORansacConfig:
     seeds_per_part : K, the farthest-point seeds (sub-plane clusters) per part.
     max_network_points : A point set fed to the network (a part, or the cloud with
         ``network_scope='cloud'``) with more points is sampled down to this many; the
-        others take the vote of their nearest sampled point. None: no limit. A set with
+        others take the inverse-distance mean of their 3 nearest samples' votes. None: no
+        limit. A set with
         fewer points than the network needs (``DPCConfig.min_points``) is padded by
         repeating random points, as ``sample_cloud(pad=True)`` does.
     network_scope : One of :data:`NETWORK_SCOPES`.

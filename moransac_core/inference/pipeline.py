@@ -71,6 +71,9 @@ METHOD_NAMES = {'rgbd': 'mo-ransac', 'depth': 'mo-ransac-depth',
 STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
 """Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
 
+_VOTE_NEIGHBOURS = 3
+"""Points left out of the network pass take the weighted votes of this many nearest samples."""
+
 _REASSIGN_NEIGHBOURS = 8
 """Kept neighbours an unassigned point may take its cluster from."""
 
@@ -182,7 +185,8 @@ class _Network:
         """
         Votes (n, 3) in network units of the rows of ``features`` (n, C), metres in.
 
-        Sampled down to ``max_network_points`` (the rest copy their nearest sample's vote)
+        Sampled down to ``max_network_points`` (the rest take the inverse-distance mean of
+        their 3 nearest samples' votes)
         or padded up to ``DPCConfig.min_points`` by repeating random rows.
         """
         import torch
@@ -202,8 +206,16 @@ class _Network:
         votes = out[0, :m].float().cpu().numpy().astype(np.float64)
         if m == n:
             return votes
-        _, nearest = cKDTree(features[index[:m], :3]).query(features[:, :3], k=1, workers=-1)
-        return votes[nearest]
+        # The others: the inverse-distance mean of their 3 nearest samples' votes (as
+        # PointNet++ interpolates features), not one neighbour's, which may lie across an edge.
+        distance, nearest = cKDTree(features[index[:m], :3]).query(
+            features[:, :3], k=min(_VOTE_NEIGHBOURS, m), workers=-1)
+        distance, nearest = distance.reshape(n, -1), nearest.reshape(n, -1)
+        weight = 1.0 / np.maximum(distance, 1e-6)
+        weight /= weight.sum(axis=1, keepdims=True)
+        out = np.einsum('nk,nkc->nc', weight, votes[nearest])
+        out[index[:m]] = votes  # the samples keep their own
+        return out
 
 
 def _assign(xyz_m: np.ndarray, votes: np.ndarray | None, seeds: int,
