@@ -10,16 +10,22 @@ within ``boundary_band_m`` of the groups' closest distance, each with its neares
 other group) and measures against the input clusters' own planes there, never against a
 merged group's refit, which drifts as a group grows:
 
+* **Seam split** (:func:`split_at_seams`, before the merge): a sub-plane cluster that lies on
+  the tops of two touching boxes of one height passes RANSAC as one plane and never meets
+  the merge's tests; it is cut into the pieces that no seam of the depth image separates.
 * **Free space along the seam** (needs the full-resolution depth, ``Cloud.source``): the
-  image line of each boundary pair is walked on the depth image and its valid pixels are
-  back-projected. A pixel more than τ *behind* both clusters' planes (farther along its ray)
-  is space seen through the surface: a gap between two objects. τ is ``free_space_tau_m`` or
-  ``free_space_sigmas`` σ(z) at that depth, whichever is larger. The groups are separated
-  when at least ``free_space_fraction`` of the walked lines cross ``free_space_min_pixels``
-  such pixels. One pixel is enough: a seam of 1-2 mm between two boxes is one pixel wide at
-  0.7 m, and a ray that falls into it sees the table 10 cm below, a depth no noise produces
+  image line of each boundary pair is walked on the depth image. A valid pixel more than τ
+  *behind* both clusters' planes (farther along its ray) is space seen through the surface:
+  a gap between two objects; τ is ``free_space_tau_m`` or ``free_space_sigmas`` σ, whichever
+  is larger, σ the clusters' own noise (:func:`cluster_noise`). A *thin hole*
+  (:class:`DepthSeams`: a short run of invalid pixels amid valid depth, which is what a depth
+  camera leaves of a narrow gap) counts too, on a line that crosses no occluder. The groups
+  are separated when at least ``free_space_fraction`` of the walked lines cross such a
+  pixel. One pixel is enough: a seam of 1-2 mm between two boxes is one pixel wide at 0.7 m,
+  and a ray that falls into it sees the boxes' sides or the table, a depth no noise produces
   on a continuous surface. Pixels in front of the planes are occluders (an object lying
-  across a table cut in pieces) and invalid pixels are unknown; neither counts.
+  across a table cut in pieces); there, and in wide runs of holes (a stereo shadow), thin
+  holes are an object's edge, not a seam.
 * **Step at the seam**: the points of the smaller group along the boundary are measured
   against the planes of the other group's clusters they face. Where those planes are
   parallel to the points' own (median angle under ``step_parallel_deg``), a share of
