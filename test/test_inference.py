@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from scipy.spatial import cKDTree
 
 from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud, estimate_normals
@@ -168,6 +169,25 @@ def test_network_scope_sampling_and_padding(scene, tmp_path) -> None:
     small = cloud.subset(np.arange(0, len(cloud), 60))  # about 200 points: padded to 256
     segmenter = MORansacSegmenter(MORansacConfig(weights_path=path, min_cluster_points=5))
     assert_valid(segmenter.segment(small), small)
+
+
+def test_points_left_out_of_the_network_pass_interpolate_their_neighbours(scene,
+                                                                          tmp_path) -> None:
+    # With max_network_points below the cloud's size, a sampled point keeps its own vote and
+    # every other point's vote is a convex combination of its 3 nearest samples' votes.
+    cloud, _ = scene
+    path = random_checkpoint(tmp_path / 'dpc.pt')
+    segmenter = MORansacSegmenter(MORansacConfig(weights_path=path, network_scope='cloud',
+                                                 max_network_points=1000))
+    features = cloud.features(True)
+    network = segmenter._network
+    votes = network.votes(features, np.random.default_rng(4))
+    index = np.sort(np.random.default_rng(4).choice(len(features), 1000, replace=False))
+    own = network.votes(features[index], np.random.default_rng(0))  # the same pass, whole
+    np.testing.assert_allclose(votes[index], own, atol=1e-5)
+    _, nearest = cKDTree(features[index, :3]).query(features[:, :3], k=3)
+    low, high = own[nearest].min(axis=1), own[nearest].max(axis=1)
+    assert np.all(votes >= low - 1e-6) and np.all(votes <= high + 1e-6)
 
 
 def test_checkpoint_of_the_other_variant_is_rejected(tmp_path) -> None:
