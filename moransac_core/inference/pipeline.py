@@ -71,7 +71,7 @@ METHOD_NAMES = {'rgbd': 'mo-ransac', 'depth': 'mo-ransac-depth',
 STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
 """Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
 
-_VOTE_NEIGHBOURS = 3
+VOTE_NEIGHBOURS = 3
 """Points left out of the network pass take the weighted votes of this many nearest samples."""
 
 _REASSIGN_NEIGHBOURS = 8
@@ -209,7 +209,7 @@ class _Network:
         # The others: the inverse-distance mean of their 3 nearest samples' votes (as
         # PointNet++ interpolates features), not one neighbour's, which may lie across an edge.
         distance, nearest = cKDTree(features[index[:m], :3]).query(
-            features[:, :3], k=min(_VOTE_NEIGHBOURS, m), workers=-1)
+            features[:, :3], k=min(VOTE_NEIGHBOURS, m), workers=-1)
         distance, nearest = distance.reshape(n, -1), nearest.reshape(n, -1)
         weight = 1.0 / np.maximum(distance, 1e-6)
         weight /= weight.sum(axis=1, keepdims=True)
@@ -218,8 +218,8 @@ class _Network:
         return out
 
 
-def _assign(xyz_m: np.ndarray, votes: np.ndarray | None, seeds: int,
-            unit_m: float) -> np.ndarray:
+def assign_part(xyz_m: np.ndarray, votes: np.ndarray | None, seeds: int,
+                unit_m: float) -> np.ndarray:
     """Eq. 1 for one part: FPS seeds on ``xyz_m`` (n, 3), nearest voted seed; (n,) labels."""
     from moransac_core.model import assign_clusters
 
@@ -440,7 +440,7 @@ class MORansacSegmenter:
                 votes = self._network.votes(features[index], rng)
             else:
                 votes = None
-            local = _assign(xyz[index], votes, cfg.seeds_per_part, self.unit_m)
+            local = assign_part(xyz[index], votes, cfg.seeds_per_part, self.unit_m)
             count = int(local.max()) + 1
             labels[index] = local + offset
             cluster_part.append(np.full(count, value, np.int64))

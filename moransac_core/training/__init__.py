@@ -1,13 +1,19 @@
 """
-Self-supervised training of the DPC network with RANSAC pseudo-labels (paper Sec. III-B, IV-A).
+Training of the DPC network: the paper's RANSAC pseudo-labels (Sec. III-B, IV-A), or segment
+labels from a network-free teacher or a synthetic frame's ground truth, in the paper's regime or
+in exactly the regime inference runs the network in.
 
 * :mod:`~moransac_core.training.config`: :class:`TrainConfig` and its groups, read from
   ``config/train/*.yaml`` by :func:`load_train_config`; the seed ranges kept apart for
   training (>= 1000), validation (900..999), evaluation (1) and tests.
 * :mod:`~moransac_core.training.losses`: the contrastive L1 loss with per-cluster RANSAC
-  inliers and outliers, :func:`contrastive_loss`, and its loop twin.
+  inliers and outliers, :func:`contrastive_loss`, and its loop twin; inliers by segment and
+  eq. 1 within parts (:func:`pseudo_labels`).
+* :mod:`~moransac_core.training.labels`: the ``teacher`` and ``ground_truth`` label images,
+  the teacher's per-frame cache.
 * :mod:`~moransac_core.training.data`: the sample stream (synthetic clutter, frame folders,
-  OCID/OSD, unlabeled lab frames), augmentation, batching, the DataLoader.
+  OCID/OSD, unlabeled lab frames), the ``paper`` and ``inference`` sample regimes,
+  augmentation, batching, the DataLoader.
 * :mod:`~moransac_core.training.validation`: loss and raw-cluster VOI/RI/SC on held-out
   synthetic frames.
 * :mod:`~moransac_core.training.trainer`: :func:`train` (checkpoints, resume, CSV log, tqdm,
@@ -36,6 +42,8 @@ from moransac_core.training.losses import (
     contrastive_loss_from_labels_naive,
     contrastive_loss_naive,
     draw_seeds,
+    pseudo_labels,
+    pseudo_labels_naive,
     ransac_pseudo_labels,
     ransac_pseudo_labels_naive,
 )
@@ -72,6 +80,8 @@ __all__ = [
     'learning_rate',
     'load_train_config',
     'profile_steps',
+    'pseudo_labels',
+    'pseudo_labels_naive',
     'ransac_pseudo_labels',
     'ransac_pseudo_labels_naive',
     'read_log',

@@ -11,7 +11,7 @@ Groups and units:
                 batch size, loader workers.
 ``augment``     :class:`AugmentConfig`: roll about the optical axis, mirroring, colour jitter.
 ``loss``        :class:`LossConfig`: K range, margin α in network units, RANSAC threshold in
-                metres.
+                metres, where the inlier/outlier labels come from (``label_source``).
 ``optim``       :class:`OptimConfig`: Adam, learning-rate schedule, gradient clipping.
 ``validation``  :class:`ValidationConfig`: held-out synthetic frames and how often to score them.
 
@@ -49,6 +49,21 @@ SOURCE_KINDS = ('synthetic', 'frames')
 LR_SCHEDULES = ('constant', 'cosine')
 """``constant`` keeps ``lr``; ``cosine`` decays it to ``lr * min_lr_fraction`` at the end.
 Both ramp up linearly over ``warmup_steps`` first."""
+
+REGIMES = ('paper', 'inference')
+"""How a training sample is made (``DataConfig.regime``). ``paper``: ``num_points`` points of
+the frame, K in ``[k_min, k_max]`` FPS seeds over the whole cloud (the paper's training).
+``inference``: exactly what :mod:`moransac_core.inference` runs with ``network_scope='cloud'``
+and ``max_network_points = num_points``: a cloud of ``cloud_points`` points, split into
+``num_parts`` parts by K-means (``split_parts``), ``num_points`` of its points sampled for
+the network, ``seeds_per_part`` FPS seeds per part and eq. 1 within each part."""
+
+LABEL_SOURCES = ('ransac', 'teacher', 'ground_truth')
+"""Where the loss's inliers and outliers come from (``LossConfig.label_source``).
+``ransac``: the paper's per-cluster RANSAC pseudo-labels. ``teacher``: the plane segments of
+the network-free pipeline (``fps-postprocess`` with its boundary tests) on the frame, cached
+per frame. ``ground_truth``: the frame's plane labels (synthetic frames); a frame without
+labels falls back to the teacher."""
 
 DEVICES = ('auto', 'cpu', 'cuda')
 """``auto``: CUDA when available, else CPU."""
@@ -159,6 +174,16 @@ class DataConfig:
     batch_size : Clouds per step and process.
     num_workers : DataLoader worker processes (0: load in the training process).
     prefetch_factor : Batches each worker prepares ahead.
+    regime : ``'paper'`` or ``'inference'`` (see :data:`REGIMES`). In the inference regime
+        ``num_points`` is the N of the network pass (inference's ``max_network_points``).
+    cloud_points : ``inference`` only: points of the frame's cloud before the network sample
+        (``PipelineConfig.num_points`` of inference).
+    num_parts : ``inference`` only: K-means parts (``MORansacConfig.num_parts``).
+    seeds_per_part : ``inference`` only: FPS seeds per part (``MORansacConfig.seeds_per_part``);
+        a part with fewer sampled points gets one seed per point.
+    kmeans_fit_points, kmeans_n_init : ``inference`` only: as ``MORansacConfig``'s.
+    teacher_cache_dir : Where the teacher's per-frame labels are cached (``label_source``
+        ``teacher``, or ``ground_truth`` on unlabeled frames); None: ``<out>/teacher_cache``.
 
     """
 
@@ -169,6 +194,13 @@ class DataConfig:
     batch_size: int = 2
     num_workers: int = 1
     prefetch_factor: int = 2
+    regime: str = 'paper'
+    cloud_points: int = 32768
+    num_parts: int = 3
+    seeds_per_part: int = 64
+    kmeans_fit_points: int = 8192
+    kmeans_n_init: int = 1
+    teacher_cache_dir: str | None = None
 
     def __post_init__(self) -> None:
         sources = self.sources
@@ -184,6 +216,18 @@ class DataConfig:
         _check_int(self, 'batch_size', 1)
         _check_int(self, 'num_workers', 0)
         _check_int(self, 'prefetch_factor', 1)
+        if self.regime not in REGIMES:
+            _fail(self, 'regime', f'one of {REGIMES}')
+        _check_int(self, 'cloud_points', 64, 1_000_000)
+        _check_int(self, 'num_parts', 1)
+        _check_int(self, 'seeds_per_part', 1)
+        _check_int(self, 'kmeans_fit_points', 1)
+        _check_int(self, 'kmeans_n_init', 1)
+        if self.kmeans_fit_points < self.num_parts:
+            _fail(self, 'kmeans_fit_points', f'>= num_parts ({self.num_parts})')
+        if self.teacher_cache_dir is not None and not (
+                isinstance(self.teacher_cache_dir, str) and self.teacher_cache_dir):
+            _fail(self, 'teacher_cache_dir', 'a folder path or null')
 
     @property
     def finite(self) -> bool:
@@ -247,6 +291,10 @@ class LossConfig:
     ransac_refine : Refit each winning plane to its inliers by least squares, then recount.
     seed_gradient : Let the gradient reach the voted seed ``p^k`` too (the formula is a
         function of it); false treats ``p^k`` as a constant target.
+    label_source : ``'ransac'``, ``'teacher'`` or ``'ground_truth'`` (:data:`LABEL_SOURCES`).
+        With a segment per point (0 or -1: none), the inliers of cluster k are its points of
+        the seed's segment, the outliers the rest (see :mod:`.losses`); the RANSAC settings
+        are then unused. ``k_min``/``k_max`` are unused in the ``inference`` data regime.
 
     """
 
@@ -257,6 +305,7 @@ class LossConfig:
     ransac_iterations: int = 64
     ransac_refine: bool = True
     seed_gradient: bool = True
+    label_source: str = 'ransac'
 
     def __post_init__(self) -> None:
         _check_int(self, 'k_min', 1)
@@ -268,6 +317,8 @@ class LossConfig:
         _check_int(self, 'ransac_iterations', 1)
         _check_bool(self, 'ransac_refine')
         _check_bool(self, 'seed_gradient')
+        if self.label_source not in LABEL_SOURCES:
+            _fail(self, 'label_source', f'one of {LABEL_SOURCES}')
 
 
 @dataclass(frozen=True)

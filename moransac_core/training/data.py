@@ -22,6 +22,14 @@ Everything random about sample s (pixel sampling, augmentation, K and the FPS st
 augmentations of :class:`~moransac_core.training.config.AugmentConfig`, network units and the
 neighbour hierarchy (:func:`~moransac_core.model.network.prepare_input`), and the K seeds
 (:func:`~moransac_core.training.losses.draw_seeds`).
+
+The ``inference`` regime (``DataConfig.regime``, :func:`prepare_inference_sample`) makes the
+sample as inference sees it instead: a cloud of ``cloud_points`` points (normals on it, as
+``prepare_cloud``), augmented, split into ``num_parts`` parts by the inference's own
+``split_parts``, then ``num_points`` points of it sampled for the network (the cloud-scope
+pass with ``max_network_points``), ``seeds_per_part`` FPS seeds per part among them and the
+part of every sampled point, so that the loss clusters within parts. With the ``teacher`` or
+``ground_truth`` label source each point also carries its segment label (:mod:`.labels`).
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ import json
 import logging
 import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,13 +48,14 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from moransac_core.errors import FrameError
-from moransac_core.geometry.cloud import Cloud, rgbd_to_cloud, sample_cloud
+from moransac_core.geometry.cloud import Cloud, rgbd_to_cloud, sample_cloud, valid_depth_mask
 from moransac_core.io.frames import Frame
 from moransac_core.model.config import DPCConfig
 from moransac_core.model.network import prepare_input
-from moransac_core.model.ops import Hierarchy
+from moransac_core.model.ops import Hierarchy, farthest_point_sample
 from moransac_core.training.config import AugmentConfig, DataConfig, SourceConfig, TrainConfig
 from moransac_core.training.errors import TrainingError
+from moransac_core.training.labels import SegmentLabeller, point_segments
 from moransac_core.training.losses import draw_seeds
 
 logger = logging.getLogger(__name__)
@@ -108,6 +117,17 @@ class ResolvedSource:
 
         path = self.paths[item % len(self.paths)]
         return Path(path).stem, load_frame(path)
+
+    def key(self, epoch: int, item: int) -> str:
+        """A string that identifies the frame of :meth:`frame` (for the teacher's cache)."""
+        if self.kind == 'synthetic':
+            from moransac_core.synthetic import frame_name
+
+            overall = epoch * self.share + item
+            name = frame_name(self.seed_start + overall // self.frames_per_seed,
+                              overall % self.frames_per_seed)
+            return f'synthetic|{name}|{self.synthetic!r}'
+        return f'file|{Path(self.paths[item % len(self.paths)]).resolve()}'
 
 
 def _natural_key(path: Path) -> list[int | str]:
@@ -256,6 +276,10 @@ class Sample:
     sample : The global sample number.
     name : Name of the source frame.
     cloud : The camera-frame cloud (metres) behind ``features``, if asked for.
+    parts : ``inference`` regime: (length,) int64 K-means part of every valid point.
+    seed_parts : ``inference`` regime: (K,) int64 part of every seed.
+    segments : ``teacher``/``ground_truth`` labels: (length,) int64 segment of every valid
+        point (<= 0: none).
 
     """
 
@@ -266,6 +290,9 @@ class Sample:
     sample: int
     name: str
     cloud: Cloud | None = None
+    parts: np.ndarray | None = None
+    seed_parts: np.ndarray | None = None
+    segments: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -281,6 +308,8 @@ class Batch:
     seeds : Per cloud, (K_b,) int64 seed indices.
     samples : Global sample numbers (they seed the loss's RANSAC).
     names : Source frame names.
+    parts, seed_parts, segments : Per cloud, those of :class:`Sample` (None entries when
+        not used; empty tuples mean None for every cloud).
 
     """
 
@@ -290,11 +319,21 @@ class Batch:
     seeds: tuple[np.ndarray, ...]
     samples: tuple[int, ...]
     names: tuple[str, ...]
+    parts: tuple[np.ndarray | None, ...] = ()
+    seed_parts: tuple[np.ndarray | None, ...] = ()
+    segments: tuple[np.ndarray | None, ...] = ()
 
     def to(self, device: torch.device | str) -> Batch:
         """Return the batch with its tensors on ``device``."""
         return Batch(self.features.to(device), self.hierarchy.to(device), self.lengths,
-                     self.seeds, self.samples, self.names)
+                     self.seeds, self.samples, self.names, self.parts, self.seed_parts,
+                     self.segments)
+
+    def extras(self, index: int) -> dict[str, np.ndarray | None]:
+        """``parts``, ``seed_parts`` and ``segments`` of cloud ``index`` (None where unset)."""
+        return {name: (values[index] if values else None) for name, values in (
+            ('parts', self.parts), ('seed_parts', self.seed_parts),
+            ('segments', self.segments))}
 
 
 def collate_samples(samples: Sequence[Sample]) -> Batch:
@@ -306,6 +345,9 @@ def collate_samples(samples: Sequence[Sample]) -> Batch:
         tuple(s.seeds for s in samples),
         tuple(s.sample for s in samples),
         tuple(s.name for s in samples),
+        tuple(s.parts for s in samples),
+        tuple(s.seed_parts for s in samples),
+        tuple(s.segments for s in samples),
     )
 
 
@@ -338,14 +380,110 @@ def prepare_sample(frame: Frame, rng: np.random.Generator, data: DataConfig,
                   cloud if keep_cloud else None)
 
 
+@dataclass(frozen=True)
+class InferenceLayout:
+    """
+    The inference-regime view of one frame, before the network input is built.
+
+    Attributes
+    ----------
+    cloud : The (augmented) camera-frame cloud of up to ``cloud_points`` points, metres.
+    part : (len(cloud),) int64 K-means part of every cloud point (``split_parts``).
+    index : (num_points,) int64 cloud rows of the network sample (padded by repetition when
+        the cloud is smaller); its first ``length`` rows are distinct.
+    length : Valid rows of ``index``.
+
+    """
+
+    cloud: Cloud
+    part: np.ndarray
+    index: np.ndarray
+    length: int
+
+
+def inference_layout(frame: Frame, rng: np.random.Generator, data: DataConfig,
+                     augment: AugmentConfig | None, model: DPCConfig,
+                     name: str = '') -> InferenceLayout:
+    """
+    Cloud, K-means parts and network sample of ``frame`` as inference makes them.
+
+    The cloud is ``rgbd_to_cloud`` with ``data.cloud_points`` and ``data.normals_knn`` (what
+    ``prepare_cloud`` does, with the sample's own generator), augmented, then split by the
+    inference's :func:`~moransac_core.inference.pipeline.split_parts` on its features; the
+    network sample is ``data.num_points`` of its points, uniformly without replacement (as
+    ``max_network_points``). Raises a TrainingError for too few valid pixels.
+    """
+    from moransac_core.inference.pipeline import split_parts
+
+    cloud = rgbd_to_cloud(frame.rgb, frame.depth_m, frame.K, normals_knn=data.normals_knn,
+                          num_points=data.cloud_points, rng=rng)
+    if len(cloud) < max(data.min_valid_points, 3):
+        raise _TooFewPointsError(f'{name}: {len(cloud)} valid pixels')
+    if augment is not None:
+        cloud = augment_cloud(cloud, augment, rng)
+    part = split_parts(cloud.features(model.use_rgb), data.num_parts, data.kmeans_fit_points,
+                       data.kmeans_n_init, int(rng.integers(2**31 - 1)), rng)
+    _, index = sample_cloud(cloud, data.num_points, rng, pad=True)
+    return InferenceLayout(cloud, part, index, min(len(cloud), data.num_points))
+
+
+def part_seeds(xyz: np.ndarray, parts: np.ndarray, seeds_per_part: int,
+               rng: np.random.Generator | None) -> tuple[np.ndarray, np.ndarray]:
+    """
+    ``seeds_per_part`` FPS seeds in every part (all points of a smaller part).
+
+    ``xyz`` (n, 3) any unit, ``parts`` (n,) int. FPS starts at a random point of the part
+    (``rng``), or at its first point with ``rng`` None (as inference does). Returns the (K,)
+    int64 seed indices and the (K,) part of each, parts in increasing order.
+    """
+    seeds, seed_parts = [], []
+    for part in np.unique(parts):
+        members = np.flatnonzero(parts == part)
+        k = min(seeds_per_part, len(members))
+        start = 0 if rng is None else int(rng.integers(len(members)))
+        seeds.append(members[farthest_point_sample(xyz[members], k, start)])
+        seed_parts.append(np.full(k, part, np.int64))
+    return np.concatenate(seeds).astype(np.int64), np.concatenate(seed_parts)
+
+
+def prepare_inference_sample(frame: Frame, rng: np.random.Generator, data: DataConfig,
+                             augment: AugmentConfig | None, model: DPCConfig, sample: int = 0,
+                             name: str = '', label_image: np.ndarray | None = None,
+                             keep_cloud: bool = False) -> Sample:
+    """
+    A :class:`Sample` in the ``inference`` regime (module docstring, :func:`inference_layout`).
+
+    The features are the network sample's (centred on it, as inference's cloud-scope pass);
+    ``parts`` and ``seeds`` (``data.seeds_per_part`` per part, FPS on the sampled points of
+    each part) cover its first ``length`` points; ``segments`` come from ``label_image``
+    (H, W) at the points' pixels when given. ``keep_cloud`` keeps the network sample's cloud.
+    """
+    layout = inference_layout(frame, rng, data, augment, model, name)
+    sampled = layout.cloud.subset(layout.index)
+    features, hierarchy = prepare_input(sampled.features(model.use_rgb), model)
+    length = layout.length
+    parts = layout.part[layout.index[:length]]
+    xyz = features[0, :length, :3].numpy()
+    seeds, seed_parts = part_seeds(xyz, parts, data.seeds_per_part, rng)
+    segments = None
+    if label_image is not None:
+        segments = point_segments(label_image, sampled.pixel_index[:length])
+    return Sample(features, hierarchy, length, seeds, int(sample), name,
+                  sampled if keep_cloud else None, parts, seed_parts, segments)
+
+
 class TrainingSamples(Dataset):
     """
     Map-style dataset: index ``s`` is global sample ``s`` of the stream (module docstring).
 
-    ``len()`` is the epoch size E; indices beyond it are valid (later epochs).
+    ``len()`` is the epoch size E; indices beyond it are valid (later epochs). With the
+    ``teacher`` or ``ground_truth`` label source every sample carries its points' segments
+    (:class:`~moransac_core.training.labels.SegmentLabeller`, teacher images cached in
+    ``teacher_cache``; None: not cached).
     """
 
-    def __init__(self, sources: Sequence[ResolvedSource], config: TrainConfig) -> None:
+    def __init__(self, sources: Sequence[ResolvedSource], config: TrainConfig,
+                 teacher_cache: str | Path | None = None) -> None:
         if not sources:
             raise TrainingError('no training sources')
         self.sources = tuple(sources)
@@ -356,6 +494,8 @@ class TrainingSamples(Dataset):
         self.seed = config.seed
         self.bounds = np.cumsum([s.share for s in self.sources])
         self._permutation: tuple[int, np.ndarray] | None = None
+        source = config.loss.label_source
+        self.labeller = None if source == 'ransac' else SegmentLabeller(source, teacher_cache)
 
     def __len__(self) -> int:
         return int(self.bounds[-1])
@@ -378,12 +518,37 @@ class TrainingSamples(Dataset):
             source, item, epoch = self.locate(int(sample) + attempt)
             name, frame = self.sources[source].frame(epoch, item)
             try:
-                return prepare_sample(frame, rng, self.data, self.augment, self.k_range,
-                                      self.model, sample, name)
+                return self._prepare(frame, rng, sample, name,
+                                     lambda s=source, e=epoch, i=item: self.sources[s].key(e, i))
             except _TooFewPointsError as reason:
                 logger.warning('training data: %s; taking the next frame', reason)
         raise TrainingError(f'sample {sample}: {_MAX_REPLACEMENTS} frames in a row had fewer '
                             f'than {self.data.min_valid_points} valid pixels')
+
+
+    def _prepare(self, frame: Frame, rng: np.random.Generator, sample: int, name: str,
+                 key: Callable[[], str]) -> Sample:
+        """
+        One sample of ``frame`` in the configured regime, with segments if the label source
+        needs them (``key()`` names the frame for the teacher's cache).
+        """
+        labels = None
+        if self.labeller is not None:
+            valid = int(np.count_nonzero(valid_depth_mask(frame.depth_m)))
+            if valid < max(self.data.min_valid_points, 3):  # before the teacher's 0.7 s
+                raise _TooFewPointsError(f'{name}: {valid} valid pixels')
+            labels = self.labeller(frame, key(), name)
+        if self.data.regime == 'inference':
+            return prepare_inference_sample(frame, rng, self.data, self.augment, self.model,
+                                            sample, name, labels)
+        result = prepare_sample(frame, rng, self.data, self.augment, self.k_range, self.model,
+                                sample, name, keep_cloud=labels is not None)
+        if labels is None:
+            return result
+        from dataclasses import replace
+
+        return replace(result, cloud=None,
+                       segments=point_segments(labels, result.cloud.pixel_index[:result.length]))
 
 
 class StepBatches(Sampler):

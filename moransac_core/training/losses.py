@@ -46,6 +46,18 @@ leading points of each are real, and only those are seeds, clustered or scored.
 :func:`contrastive_loss` has a loop twin :func:`contrastive_loss_naive` (per cloud, per
 cluster, with :func:`~moransac_core.model.network.assign_clusters_naive` and
 :func:`~moransac_core.ransac.ransac_planes_batched_naive`); the tests hold them equal.
+
+Other label sources (``LossConfig.label_source``, :func:`pseudo_labels`). Step 4 can take its
+inliers from a segment label per point instead of RANSAC: the plane segments of the
+network-free pipeline (``teacher``) or a synthetic frame's plane labels (``ground_truth``),
+see :mod:`.labels`. With segment ``g_i`` (0 or -1: none) the inliers of cluster k with seed
+``s_k`` are ``I_k = {i in C_k : g_i = g_{s_k}, g_i > 0}`` and ``O_k = C_k - I_k``
+(:func:`segment_inliers`; a seed without a segment makes all of its cluster outliers); step 5
+is the same formula. Step 3 can run within parts, as inference does (``DataConfig.regime``
+``inference``): the cloud's K-means part of each point is given, each part has its own seeds,
+and a point joins the nearest voted seed of its own part (:func:`assign_in_parts`). Both
+have loop twins (:func:`segment_inliers_naive`, :func:`assign_in_parts_naive`,
+:func:`pseudo_labels_naive`).
 """
 
 from __future__ import annotations
@@ -58,7 +70,11 @@ import torch
 
 from moransac_core.model.network import assign_clusters, assign_clusters_naive
 from moransac_core.model.ops import farthest_point_sample
-from moransac_core.ransac import ransac_planes_batched, ransac_planes_batched_naive
+from moransac_core.ransac import (
+    INVALID_PLANE,
+    ransac_planes_batched,
+    ransac_planes_batched_naive,
+)
 from moransac_core.training.config import LossConfig
 
 
@@ -195,6 +211,118 @@ def ransac_pseudo_labels_naive(xyz: np.ndarray, votes: np.ndarray, seeds: np.nda
     for c, index in enumerate(members):
         inliers[index] = mask[c, :len(index)]
     return PseudoLabels(labels, seed_index, inliers, planes)
+
+
+def assign_in_parts(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray,
+                    seed_parts: np.ndarray, parts: np.ndarray) -> np.ndarray:
+    """
+    Eq. 1 within parts: point i joins the nearest voted seed of its own part.
+
+    ``xyz`` and ``votes`` (n, 3) network units, ``seeds`` (K,) indices into them, ``seed_parts``
+    (K,) the part of each seed (that of its point), ``parts`` (n,) the part of every point;
+    every part with points must have a seed. Returns (n,) int64 cluster labels in [0, K)
+    (cluster k is seed k).
+    """
+    xyz, votes = np.asarray(xyz, np.float64), np.asarray(votes, np.float64)
+    seeds, seed_parts, parts = (np.asarray(a, np.int64) for a in (seeds, seed_parts, parts))
+    labels = np.full(len(xyz), -1, np.int64)
+    for part in np.unique(parts):
+        members = np.flatnonzero(parts == part)
+        own = np.flatnonzero(seed_parts == part)
+        if not len(own):
+            raise ValueError(f'part {part} has points but no seed')
+        local = np.searchsorted(members, seeds[own])
+        cluster, _ = assign_clusters(xyz[members], votes[members], len(own), seeds=local)
+        labels[members] = own[cluster]
+    return labels
+
+
+def assign_in_parts_naive(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray,
+                          seed_parts: np.ndarray, parts: np.ndarray) -> np.ndarray:
+    """Brute-force twin of :func:`assign_in_parts`: all n x K distances, other parts at inf."""
+    voted = torch.from_numpy(np.asarray(xyz, np.float64) + np.asarray(votes, np.float64))
+    seeds = np.asarray(seeds, np.int64)
+    dist = torch.cdist(voted, voted[torch.from_numpy(seeds)],
+                       compute_mode='donot_use_mm_for_euclid_dist')
+    other = np.asarray(parts)[:, None] != np.asarray(seed_parts)[None, :]
+    dist[torch.from_numpy(other)] = float('inf')
+    return dist.argmin(dim=1).numpy().astype(np.int64)
+
+
+def segment_inliers(labels: np.ndarray, seeds: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """
+    Inliers by segment: point i of cluster k is an inlier iff its segment is its seed's.
+
+    ``labels`` (n,) clusters in [0, K), ``seeds`` (K,) indices, ``segments`` (n,) int segment
+    labels with 0 and -1 (any value <= 0) meaning none. Returns the (n,) bool mask.
+    """
+    segments = np.asarray(segments, np.int64)
+    seed_segment = segments[np.asarray(seeds, np.int64)][np.asarray(labels, np.int64)]
+    return (segments > 0) & (segments == seed_segment)
+
+
+def segment_inliers_naive(labels: np.ndarray, seeds: np.ndarray,
+                          segments: np.ndarray) -> np.ndarray:
+    """Loop twin of :func:`segment_inliers`: cluster by cluster, point by point."""
+    inliers = np.zeros(len(labels), bool)
+    for k, seed in enumerate(seeds):
+        target = int(segments[int(seed)])
+        for i in np.flatnonzero(np.asarray(labels) == k):
+            inliers[i] = target > 0 and int(segments[i]) == target
+    return inliers
+
+
+def _pseudo_labels(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray, coord_unit_m: float,
+                   config: LossConfig, rng: np.random.Generator, parts: np.ndarray | None,
+                   seed_parts: np.ndarray | None, segments: np.ndarray | None,
+                   naive: bool) -> PseudoLabels:
+    if parts is None and segments is None:
+        labeller = ransac_pseudo_labels_naive if naive else ransac_pseudo_labels
+        return labeller(xyz, votes, seeds, coord_unit_m, config, rng)
+    seeds = np.asarray(seeds, np.int64)
+    if parts is None:
+        assign = assign_clusters_naive if naive else assign_clusters
+        labels, _ = assign(xyz, votes, len(seeds), seeds=seeds)
+    else:
+        if seed_parts is None:
+            raise ValueError('parts need seed_parts')
+        assign_parts = assign_in_parts_naive if naive else assign_in_parts
+        labels = assign_parts(xyz, votes, seeds, seed_parts, parts)
+    if segments is not None:
+        inliers = (segment_inliers_naive if naive else segment_inliers)(labels, seeds, segments)
+        return PseudoLabels(labels, seeds, inliers, np.tile(INVALID_PLANE, (len(seeds), 1)))
+    points_m = np.asarray(xyz, np.float64) * coord_unit_m
+    batch, counts, slot = _padded_clusters(points_m, labels, len(seeds))
+    fit = ransac_planes_batched_naive if naive else ransac_planes_batched
+    planes, mask = fit(batch, counts, config.ransac_threshold_m, config.ransac_iterations, rng,
+                       refine=config.ransac_refine)
+    return PseudoLabels(labels, seeds, mask[labels, slot], planes)
+
+
+def pseudo_labels(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray, coord_unit_m: float,
+                  config: LossConfig, rng: np.random.Generator, *,
+                  parts: np.ndarray | None = None, seed_parts: np.ndarray | None = None,
+                  segments: np.ndarray | None = None) -> PseudoLabels:
+    """
+    Clusters and inliers of one cloud by any label source, outside autograd.
+
+    ``xyz``, ``votes`` (n, 3) network units of the valid points, ``seeds`` (K,). Eq. 1 over
+    the whole cloud, or within parts when ``parts`` (n,) and ``seed_parts`` (K,) are given
+    (:func:`assign_in_parts`). Inliers from ``segments`` (n,) when given
+    (:func:`segment_inliers`; planes are then ``INVALID_PLANE``), else by per-cluster RANSAC
+    (with neither, this is :func:`ransac_pseudo_labels`).
+    """
+    return _pseudo_labels(xyz, votes, seeds, coord_unit_m, config, rng, parts, seed_parts,
+                          segments, naive=False)
+
+
+def pseudo_labels_naive(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray,
+                        coord_unit_m: float, config: LossConfig, rng: np.random.Generator, *,
+                        parts: np.ndarray | None = None, seed_parts: np.ndarray | None = None,
+                        segments: np.ndarray | None = None) -> PseudoLabels:
+    """Loop twin of :func:`pseudo_labels` (brute-force eq. 1, loops over clusters)."""
+    return _pseudo_labels(xyz, votes, seeds, coord_unit_m, config, rng, parts, seed_parts,
+                          segments, naive=True)
 
 
 def contrastive_loss_from_labels(xyz: torch.Tensor, votes: torch.Tensor,

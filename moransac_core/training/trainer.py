@@ -10,6 +10,8 @@ The DPC training loop: Adam on the contrastive loss, checkpoints, resume, CSV lo
     out_dir/checkpoints/        step_NNNNNNN.pt copies of last.pt (keep_checkpoints)
     out_dir/frame_cache/        non-npz frame folders converted once (see data.py)
     out_dir/validation_baseline.json   the zero-vote reference of the validation metrics
+    out_dir/teacher_cache/      the teacher's label image per frame (``data.teacher_cache_dir``
+                                elsewhere), for the ``teacher`` label source
 
 Every checkpoint is a :func:`~moransac_core.model.checkpoint.save_checkpoint` file; the
 training state lives in its ``extra['train']``. Resuming (``resume=True``) restores the
@@ -59,7 +61,7 @@ from moransac_core.training.data import (
     steps_for_epochs,
 )
 from moransac_core.training.errors import TrainingError
-from moransac_core.training.losses import contrastive_loss_from_labels, ransac_pseudo_labels
+from moransac_core.training.losses import contrastive_loss_from_labels, pseudo_labels
 from moransac_core.training.validation import (
     METRICS,
     baseline_metrics,
@@ -221,6 +223,11 @@ def training_step(model: nn.Module, optimizer: torch.optim.Optimizer, batch: Bat
     """
     One optimiser step on ``batch``: votes, pseudo-labels, loss, backward, update.
 
+    The pseudo-labels follow the batch: eq. 1 within parts where the samples carry parts
+    (``inference`` regime), inliers by segment where they carry segments (``teacher``,
+    ``ground_truth``), else the paper's RANSAC (:func:`~moransac_core.training.losses
+    .pseudo_labels`).
+
     ``model`` is a :class:`~moransac_core.model.network.DPCNet` or its DDP wrapper (in train
     mode). The forward pass runs under bfloat16 autocast if ``bf16`` (None: as
     :func:`training_precision` of ``config`` decides); the votes, the pseudo-labels and the
@@ -240,8 +247,8 @@ def training_step(model: nn.Module, optimizer: torch.optim.Optimizer, batch: Bat
     xyz_np = xyz.detach().to('cpu', torch.float64).numpy()
     votes_np = votes.detach().to('cpu', torch.float64).numpy()
     lengths = batch.lengths.tolist()
-    pseudo = [ransac_pseudo_labels(xyz_np[b, :n], votes_np[b, :n], batch.seeds[b], unit,
-                                   config.loss, loss_generator(config.seed, batch.samples[b]))
+    pseudo = [pseudo_labels(xyz_np[b, :n], votes_np[b, :n], batch.seeds[b], unit, config.loss,
+                            loss_generator(config.seed, batch.samples[b]), **batch.extras(b))
               for b, n in enumerate(lengths)]
     loss, pull, push = contrastive_loss_from_labels(xyz, votes, pseudo, config.loss.alpha_units,
                                                     config.loss.seed_gradient)
@@ -362,7 +369,8 @@ class Trainer:
         else:
             self.total_steps = steps_for_epochs(config.epochs, self.sources,
                                                 config.data.batch_size, self.context.world_size)
-        self.dataset = TrainingSamples(self.sources, config)
+        self.teacher_cache = teacher_cache_dir(config, self.out_dir)
+        self.dataset = TrainingSamples(self.sources, config, self.teacher_cache)
         # One process measures; several ranks decide on the capability alone, so they agree.
         single = self.context.world_size == 1
         self.precision = training_precision(
@@ -492,7 +500,7 @@ class Trainer:
                     row.update(self.last_validation)
                     if progress is not None:
                         progress.write(f'step {self.step}: ' + ', '.join(
-                            f'{k} {row[k]:.4g}' for k in METRICS))
+                            f'{k} {row[k]:.4g}' for k in METRICS if k in row))
                 if self.step % config.log_every_steps == 0 or last or 'val_loss' in row:
                     row['seconds'] = self.elapsed_s + time.perf_counter() - clock
                     log.write(row)
@@ -534,7 +542,7 @@ class Trainer:
     def _validation_setup(self, log: _CsvLog) -> list | None:
         if self.config.validation.every_steps == 0:
             return None
-        frames = build_validation_set(self.config)
+        frames = build_validation_set(self.config, self.teacher_cache)
         if self.step == 0:
             baseline = baseline_metrics(frames, self.config)
             (self.out_dir / 'validation_baseline.json').write_text(json.dumps(
@@ -546,6 +554,14 @@ class Trainer:
             logger.info('validation baseline (zero votes): %s', _format(baseline))
             logger.info('validation at step 0: %s', _format(initial))
         return frames
+
+
+def teacher_cache_dir(config: TrainConfig, out_dir: str | os.PathLike[str]) -> Path:
+    """Where the run caches the teacher's labels: ``data.teacher_cache_dir`` or
+    ``<out_dir>/teacher_cache``."""
+    if config.data.teacher_cache_dir is not None:
+        return Path(config.data.teacher_cache_dir).expanduser()
+    return Path(out_dir) / 'teacher_cache'
 
 
 def _format(values: dict[str, float]) -> str:
