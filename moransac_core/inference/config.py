@@ -52,10 +52,14 @@ class MORansacConfig:
     max_network_points : A point set fed to the network (a part, or the cloud with
         ``network_scope='cloud'``) with more points is sampled down to this many; the
         others take the inverse-distance mean of their 3 nearest samples' votes. None: no
-        limit. A set with
-        fewer points than the network needs (``DPCConfig.min_points``) is padded by
-        repeating random points, as ``sample_cloud(pad=True)`` does.
-    network_scope : One of :data:`NETWORK_SCOPES`.
+        limit. A set with fewer points than the network needs (``DPCConfig.min_points``) is
+        padded by repeating random points, as ``sample_cloud(pad=True)`` does. 16384: the
+        shipped RGB-D network's pass takes 45 ms fp32 on two cores there (64 ms on the whole
+        32768-point cloud), inside the 60 ms the speed issue allows it.
+    network_scope : One of :data:`NETWORK_SCOPES`. ``cloud``, the regime the shipped RGB-D
+        weights were trained in (``config/train/synthetic_cpu_teacher.yaml``): one pass
+        over the cloud, then the paper's K-means parts for the seeds and the first merge
+        stage. ``parts`` is the paper's inference.
     ransac_threshold_m : Inlier distance of the plane RANSAC run on every cluster; a
         cluster's set ``X_k`` for the merge is its inliers.
     ransac_iterations : Three-point hypotheses per cluster.
@@ -91,8 +95,8 @@ class MORansacConfig:
     kmeans_fit_points: int = 8192
     kmeans_n_init: int = 1
     seeds_per_part: int = 64
-    max_network_points: int | None = None
-    network_scope: str = 'parts'
+    max_network_points: int | None = 16384
+    network_scope: str = 'cloud'
     ransac_threshold_m: float = 0.008
     ransac_iterations: int = 50
     ransac_max_points: int = 128
