@@ -28,7 +28,8 @@ _FIRST = {'free_space_pairs': 3, 'free_space_fraction': 1.0, 'free_space_min_pix
 SETTINGS = {
     'none': BoundaryConfig(**{**_FIRST, 'free_space': False}),
     'free-first': BoundaryConfig(**_FIRST),
-    'seam lines + split': BoundaryConfig(seam_split=True, adjacency=False, step=False, colour_seam=False),
+    'seam lines + split': BoundaryConfig(seam_split=True, adjacency=False, step=False,
+                                         colour_seam=False),
     '+adjacency': BoundaryConfig(step=False, colour_seam=False),
     '+step': BoundaryConfig(colour_seam=False),
     '+colour-seam (default)': BoundaryConfig(),
