@@ -547,8 +547,9 @@ class SeamSplit:
     Attributes
     ----------
     labels : (N,) cluster of each point in [0, K'), -1 where the input was -1 or the point
-        fell into a piece of fewer than ``_MIN_PIECE_POINTS`` (such slivers along a seam
-        would bridge it in the merge; the finish reassigns their points).
+        fell into a piece of a cut cluster with fewer than ``_MIN_PIECE_POINTS`` points (such
+        slivers along a seam would bridge it in the merge; the finish reassigns their points),
+        or into a whole cluster of fewer than three.
     planes : (K', 4) the plane of each piece: its input cluster's where the cluster stayed
         whole, the piece's own least-squares plane where it was cut.
     parent : (K',) the input cluster of each piece.
