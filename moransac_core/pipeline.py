@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from moransac_core.errors import ConfigError
-from moransac_core.geometry.cloud import Cloud, backproject, labels_to_image, rgbd_to_cloud
+from moransac_core.geometry.cloud import Cloud, labels_to_image_grid, rgbd_to_cloud
 from moransac_core.io.frames import Frame
 from moransac_core.segmentation import PlaneSegmenter
 
@@ -84,7 +84,9 @@ def segment_frame(
     prepared: PreparedCloud | None = None,
 ) -> FrameResult:
     """
-    Segment one validated frame; labels reach every valid pixel through its nearest sample.
+    Segment one validated frame; labels reach every valid pixel through its nearest sample
+    (in the image where that sample lies on the pixel's surface, else in 3-D:
+    :func:`~moransac_core.geometry.cloud.labels_to_image_grid`).
 
     ``prepared`` (from :func:`prepare_cloud` with the same config) lets several segmenters
     share one cloud; its build time still counts in each result's ``seconds``.
@@ -94,11 +96,7 @@ def segment_frame(
     start = time.perf_counter()
     segmentation = segmenter.segment(prepared.cloud)
     stages['segment'] = time.perf_counter() - start
-    depth = frame.depth_m
-    valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).reshape(-1))
-    labels = labels_to_image(
-        prepared.cloud.xyz, segmentation.labels, backproject(depth, frame.K, valid), valid,
-        frame.shape,
-    )
+    labels = labels_to_image_grid(frame.depth_m, frame.K, prepared.cloud.pixel_index,
+                                  prepared.cloud.xyz, segmentation.labels)
     stages['labels'] = time.perf_counter() - start - stages['segment']
     return FrameResult(labels, segmentation.planes, sum(stages.values()), stages)

@@ -10,7 +10,7 @@ from moransac_core.geometry import (
     rgbd_to_cloud,
     sample_cloud,
 )
-from moransac_core.geometry.cloud import backproject
+from moransac_core.geometry.cloud import backproject, labels_to_image_grid
 
 
 def test_backproject_matches_pinhole_by_hand(frame) -> None:
@@ -64,6 +64,37 @@ def test_labels_reach_every_valid_pixel_from_nearest_sample(frame) -> None:
     valid = frame.depth_m > 0
     agreement = np.mean(image[valid] == frame.labels[valid])
     assert agreement > 0.97  # only pixels at box borders can go to the other side
+
+
+def test_grid_label_mapping_matches_the_3d_nearest_sample(frame) -> None:
+    # The fast path (image-nearest sample on the pixel's surface, else 3-D nearest) against
+    # the reference on the same inputs: equal at every sample, 0 where depth is invalid, and
+    # the same label almost everywhere else (they may differ only between two samples' cells).
+    full = rgbd_to_cloud(frame.rgb, frame.depth_m, frame.K)
+    sample, _ = sample_cloud(full, 2000, np.random.default_rng(0))
+    truth = frame.labels.reshape(-1)[sample.pixel_index]
+    reference = labels_to_image(sample.xyz, truth, full.xyz, full.pixel_index, frame.shape)
+    grid = labels_to_image_grid(frame.depth_m, frame.K, sample.pixel_index, sample.xyz, truth)
+    assert grid.shape == frame.shape and grid.dtype == np.int32
+    assert np.array_equal(grid.reshape(-1)[sample.pixel_index], truth)
+    valid = frame.depth_m > 0
+    assert (grid[~valid] == 0).all()
+    assert np.mean(grid[valid] == reference[valid]) > 0.97
+    assert np.mean(grid[valid] == frame.labels[valid]) > 0.97
+
+
+def test_grid_label_mapping_does_not_cross_a_depth_edge() -> None:
+    # A box top 10 cm above a table: a table pixel whose image-nearest sample is on the top
+    # takes the 3-D nearest one (on the table) instead.
+    depth = np.full((40, 40), 0.8)
+    depth[:, 20:] = 0.7
+    K = np.array([[500.0, 0, 20], [0, 500.0, 20], [0, 0, 1]])
+    pixels = np.array([5 * 40 + 2, 5 * 40 + 21])  # one table sample far left, one top sample
+    xyz = backproject(depth, K, pixels)
+    image = labels_to_image_grid(depth, K, pixels, xyz, np.array([1, 2]))
+    assert (image[:, :20] == 1).all() and (image[:, 20:] == 2).all()
+    assert (labels_to_image_grid(depth, K, pixels, xyz, np.array([1, 2]), tolerance_m=1.0)
+            [:, 12:20] == 2).all()  # without the depth check: across the edge
 
 
 def test_fit_plane_svd_recovers_a_noisy_plane_facing_the_camera() -> None:

@@ -166,3 +166,55 @@ def labels_to_image(
         _, nearest = cKDTree(sample_xyz).query(full_xyz, k=1, workers=-1)
         image[full_pixel_index] = np.asarray(sample_labels, np.int32)[nearest]
     return image.reshape(image_shape)
+
+
+GRID_DEPTH_TOLERANCE_M = 0.01
+"""The grid label mapping keeps its image-nearest sample only within this depth of the pixel's
+own; the rest fall back to the 3-D nearest sample."""
+
+
+def labels_to_image_grid(
+    depth_m: np.ndarray,
+    K: np.ndarray,
+    sample_pixel_index: np.ndarray,
+    sample_xyz: np.ndarray,
+    sample_labels: np.ndarray,
+    tolerance_m: float = GRID_DEPTH_TOLERANCE_M,
+) -> np.ndarray:
+    """
+    :func:`labels_to_image` through the image grid: every valid pixel takes the label of the
+    sample nearest to it *in the image* (a Euclidean distance transform of the sample
+    pixels), when that sample's depth is within ``tolerance_m`` of the pixel's; the pixels
+    across a depth edge from it (the image-nearest sample lies on another surface) take their
+    3-D nearest sample, as :func:`labels_to_image` does for every pixel.
+
+    ``depth_m`` (H, W) metres (0 / non-finite invalid), ``K`` (3, 3), the samples' flat pixels
+    (n,), points (n, 3) and labels (n,). Returns (H, W) int32, 0 where depth is invalid.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    depth = np.asarray(depth_m, dtype=np.float64)
+    shape = depth.shape
+    valid = valid_depth_mask(depth)
+    image = np.zeros(shape, np.int32)
+    pixels = np.asarray(sample_pixel_index, np.int64)
+    if not len(pixels) or not valid.any():
+        return image
+    is_sample = np.zeros(shape, bool)
+    is_sample.reshape(-1)[pixels] = True
+    _, (near_v, near_u) = distance_transform_edt(~is_sample, return_indices=True)
+    slot = np.full(shape[0] * shape[1], -1, np.int64)
+    slot[pixels] = np.arange(len(pixels))
+    nearest = slot[near_v * shape[1] + near_u]  # (H, W) sample of the image-nearest pixel
+    sample_z = np.asarray(sample_xyz, dtype=np.float64)[:, 2]
+    labels = np.asarray(sample_labels, np.int32)
+    flat_valid = np.flatnonzero(valid.reshape(-1))
+    chosen = nearest.reshape(-1)[flat_valid]
+    close = np.abs(sample_z[chosen] - depth.reshape(-1)[flat_valid]) <= tolerance_m
+    out = image.reshape(-1)
+    out[flat_valid[close]] = labels[chosen[close]]
+    far = flat_valid[~close]
+    if len(far):
+        _, nearest_3d = cKDTree(sample_xyz).query(backproject(depth, K, far), k=1, workers=-1)
+        out[far] = labels[nearest_3d]
+    return image
