@@ -67,6 +67,7 @@ sets of input clusters, so the fast and the literal merge still give one partiti
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -74,7 +75,8 @@ from scipy.spatial import cKDTree
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.geometry.cloud import valid_depth_mask
 from moransac_core.geometry.noise import DepthNoise
-from moransac_core.geometry.planes import orient_towards_origin
+from moransac_core.geometry.planes import fit_planes_by_label
+from moransac_core.ransac import is_valid_plane
 
 __all__ = ['BoundaryConfig', 'BoundaryEvidence', 'DepthSeams', 'SeamSplit', 'cluster_noise',
            'rgb_to_lab', 'split_at_seams']
@@ -350,15 +352,19 @@ class BoundaryEvidence:
         bounds = np.concatenate([[0], np.cumsum(np.bincount(labels[inside],
                                                             minlength=len(planes)))])
         self.members = [order[bounds[k]:bounds[k + 1]] for k in range(len(planes))]
-        self.lab = (rgb_to_lab(np.asarray(rgb)) if self.config.colour or self.config.edge
-                    or self.config.colour_seam else None)
+        self._rgb = rgb
         self.depth = None
         if depth_m is not None and K is not None and self.config.free_space:
             if seams is None:
                 seams = DepthSeams(depth_m, K, self.config)
             self.depth, self.K, self.thin_hole = seams.depth, seams.K, seams.thin_hole
             self.v, self.u = np.divmod(np.asarray(pixel_index, np.int64), self.depth.shape[1])
-        self.sigma = cluster_noise(self.xyz, labels, self.planes, self.config.noise)
+            self.sigma = cluster_noise(self.xyz, labels, self.planes, self.config.noise)
+
+    @cached_property
+    def lab(self) -> np.ndarray:
+        """CIELAB of the points, on the first colour test that needs it (most frames none)."""
+        return rgb_to_lab(np.asarray(self._rgb))
 
     def _points(self, clusters: np.ndarray) -> np.ndarray:
         # Sorted: the same groups give the same points, whatever order they merged in.
@@ -390,15 +396,13 @@ class BoundaryEvidence:
             return True
         if not (config.free_space and self.depth is not None):
             return False
-        if not config.colour_seam:
-            return self._seam_share(pairs, config.free_space_fraction) >= (
-                config.free_space_fraction)
-        share = self._seam_share(pairs, config.colour_seam_fraction)
+        least = config.colour_seam_fraction if config.colour_seam else config.free_space_fraction
+        share = self._seam_share(pairs, least)
         if share >= config.free_space_fraction:
             return True
         # A faint seam (a gap narrower than a pixel, seen on a few lines) and a change of
         # colour across it: two touching objects. A print on one face has no seam at all.
-        return share >= config.colour_seam_fraction and self._edge(a, b)
+        return config.colour_seam and share >= config.colour_seam_fraction and self._edge(a, b)
 
     def _boundary_pairs(self, a: np.ndarray, b: np.ndarray) -> _Pairs:
         """Points of the smaller group where the groups meet, each with its nearest other."""
@@ -667,30 +671,8 @@ def split_at_seams(xyz: np.ndarray, pixel_index: np.ndarray, labels: np.ndarray,
     piece_planes = planes[parent].copy()
     cut_apart = np.bincount(parent, minlength=len(planes))[parent] > 1
     if cut_apart.any():
-        piece_planes[cut_apart] = _least_squares_planes(xyz, out, np.flatnonzero(cut_apart),
-                                                        piece_planes[cut_apart])
+        fitted = fit_planes_by_label(xyz, out, len(parent))
+        refit = cut_apart & is_valid_plane(fitted)  # degenerate pieces keep the cluster's
+        piece_planes[refit] = fitted[refit]
     return SeamSplit(out, piece_planes, parent)
 
-
-def _least_squares_planes(xyz: np.ndarray, labels: np.ndarray, which: np.ndarray,
-                          fallback: np.ndarray) -> np.ndarray:
-    """Planes (len(which), 4) of the points labelled ``which``; ``fallback`` if degenerate."""
-    slot = np.full(int(labels.max(initial=-1)) + 2, -1, np.int64)
-    slot[which] = np.arange(len(which))
-    point_slot = slot[labels]  # labels -1 map to the last entry, -1
-    member = point_slot >= 0
-    index, points = point_slot[member], xyz[member]
-    count = np.bincount(index, minlength=len(which)).astype(np.float64)
-    centroid = np.zeros((len(which), 3))
-    np.add.at(centroid, index, points)
-    centroid /= np.maximum(count, 1)[:, None]
-    centred = points - centroid[index]
-    covariance = np.zeros((len(which), 3, 3))
-    np.add.at(covariance, index, np.einsum('ni,nj->nij', centred, centred))
-    values, vectors = np.linalg.eigh(covariance)
-    normal = vectors[:, :, 0]
-    planes = orient_towards_origin(np.column_stack(
-        [normal, -np.einsum('ni,ni->n', normal, centroid)]))
-    degenerate = (count < 3) | (values[:, 1] <= 1e-12 * np.maximum(values[:, 2], 1e-300))
-    planes[degenerate] = fallback[degenerate]
-    return planes

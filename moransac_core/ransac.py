@@ -17,10 +17,7 @@ import math
 
 import numpy as np
 
-from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
-
-INVALID_PLANE = np.array([0.0, 0.0, 0.0, np.inf])
-"""The plane of a degenerate sample: no point lies near it."""
+from moransac_core.geometry.planes import INVALID_PLANE, fit_plane_svd, orient_towards_origin
 
 _DEGENERATE_NORM = 1e-12
 """Cross products shorter than this (square metres) mean a degenerate sample."""

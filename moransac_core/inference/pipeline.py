@@ -52,7 +52,7 @@ from scipy.spatial import cKDTree
 from moransac_core.boundaries import BoundaryEvidence, DepthSeams, split_at_seams
 from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
-from moransac_core.geometry.planes import orient_towards_origin
+from moransac_core.geometry.planes import fit_planes_by_label
 from moransac_core.inference.config import MORansacConfig
 from moransac_core.merge import merge_clusters
 from moransac_core.precision import (
@@ -61,7 +61,7 @@ from moransac_core.precision import (
     measure_forward,
     resolve_precision,
 )
-from moransac_core.ransac import INVALID_PLANE, is_valid_plane, ransac_planes_batched
+from moransac_core.ransac import is_valid_plane, ransac_planes_batched
 from moransac_core.segmentation import Segmentation
 
 METHOD_NAMES = {'rgbd': 'mo-ransac', 'depth': 'mo-ransac-depth',
@@ -262,39 +262,6 @@ def fit_cluster_planes(xyz: np.ndarray, labels: np.ndarray, num_clusters: int,
 
 
 # --- finish ----------------------------------------------------------------------------------
-
-
-def fit_planes_by_label(xyz: np.ndarray, labels: np.ndarray, count: int) -> np.ndarray:
-    """
-    Least-squares plane (count, 4) of the points of every label in [0, count).
-
-    ``labels`` (N,) int, negative entries ignored. The normal is the direction of least
-    variance (the last right singular vector of the centred points), facing the origin;
-    labels with fewer than three points or collinear points give :data:`INVALID_PLANE`.
-    """
-    points = np.asarray(xyz, dtype=np.float64)
-    inside = labels >= 0
-    planes = np.tile(INVALID_PLANE, (count, 1))
-    if count == 0 or not inside.any():
-        return planes
-    reference = points[inside].mean(axis=0)
-    centred = points[inside] - reference
-    label = labels[inside]
-    n = np.bincount(label, minlength=count).astype(np.float64)
-    total = np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1)
-    outer = np.stack([np.bincount(label, centred[:, i] * centred[:, j], count)
-                      for i in range(3) for j in range(3)], axis=1).reshape(count, 3, 3)
-    ok = n >= 3
-    mean = total[ok] / n[ok, None]
-    covariance = outer[ok] / n[ok, None, None] - np.einsum('ki,kj->kij', mean, mean)
-    values, vectors = np.linalg.eigh(covariance)
-    normal = vectors[:, :, 0]
-    fitted = orient_towards_origin(np.concatenate(
-        [normal, -np.einsum('ki,ki->k', normal, mean + reference)[:, None]], axis=1))
-    flat = values[:, 1] <= 1e-12 * np.maximum(values[:, 2], 1e-300)
-    fitted[flat] = INVALID_PLANE
-    planes[ok] = fitted
-    return planes
 
 
 def _reassign(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray, radius_m: float,
