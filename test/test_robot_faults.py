@@ -126,10 +126,12 @@ def _child(name: str, timeout_s: float = 40.0) -> dict[str, Any]:
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    'issue 14, open: in this process (isolate_driver false) ur_rtde 1.6.5 sometimes crashes '
-    '(SIGSEGV) while the move watcher reconnects after the drop; the isolated default, '
-    'ProcessRobot, reports such a crash as a lost link (test_robot_process.py, '
-    'test_ros_robot_faults.py)'))
+    'ur_rtde 1.6.5, in this process (isolate_driver false): after the drop '
+    'RTDEControlInterface::receiveCallback calls reconnect() from the receive thread, which '
+    'starts a second receive thread while the first one goes on; both read one socket and '
+    'one of them crashes in RTDE::isDataAvailable (SIGSEGV, seen in gdb) in about 1 run in 3. '
+    'No call sequence from outside avoids it. The isolated default, ProcessRobot, reports such '
+    'a crash as a lost link (test_robot_process.py, test_ros_robot_faults.py)'))
 def test_connection_dropped_mid_move() -> None:
     r = _child('drop')
     assert not r['ok'] and r['stage'] == 'lift' and r['error'] == 'RobotConnectionError', r

@@ -59,5 +59,7 @@ def make_robot(setup: RobotSetup | None = None) -> Robot:
     where = ('isolate_driver is false' if not driver.isolate_driver
              else 'ur_rtde is replaced by stand-in modules')
     log.warning('robot backend: UrRtdeRobot at %s in this process (%s: a stalled controller '
-                'can freeze it), %s', driver.ip, where, mode)
+                'can freeze it, and after a dropped link ur_rtde 1.6 can crash it: its control '
+                'interface reconnects from its own receive thread and leaves two threads '
+                'reading one socket), %s', driver.ip, where, mode)
     return UrRtdeRobot(driver, setup.safety)
