@@ -39,8 +39,9 @@ grasp_planner:
       max_accel_m_s2: 1.2
       max_tool_tilt_deg: 45.0       # from straight down
       cup_radius_m: 0.015           # the suction cup's rim about the TCP, kept above the floor
-      tool_body_points_m:           # TCP frame, x, y, z each: the camera and cup holder, kept above the floor
-        [-0.045, -0.0875, -0.1125,
+      tool_body_points_m:           # TCP frame, x, y, z each, kept above the floor; each 8 in turn
+                                    # are a box's corners, one shape of the path check
+        [-0.045, -0.0875, -0.1125,   # the D435: its 8 corners
          -0.045, -0.0875, -0.0875,
          -0.045, -0.0625, -0.1125,
          -0.045, -0.0625, -0.0875,
@@ -48,10 +49,15 @@ grasp_planner:
          0.045, -0.0875, -0.0875,
          0.045, -0.0625, -0.1125,
          0.045, -0.0625, -0.0875,
-         0.02, 0.0, -0.03,
-         -0.02, 0.0, -0.03,
-         0.0, 0.02, -0.03,
-         0.0, -0.02, -0.03]
+         -0.02, -0.02, -0.045,   # the cup holder: its 8 corners
+         -0.02, -0.02, -0.025,
+         -0.02, 0.02, -0.045,
+         -0.02, 0.02, -0.025,
+         0.02, -0.02, -0.045,
+         0.02, -0.02, -0.025,
+         0.02, 0.02, -0.045,
+         0.02, 0.02, -0.025]
+      path_clearance_m: 0.01        # no point of the cloud this close to the tool along a pick's moves
     pick:
       observe_pose: [0.4, 0.0, 0.35, 3.141592653589793, 0.0, 0.0]
       place_pose: [0.3, -0.32, 0.2, 3.141592653589793, 0.0, 0.0]

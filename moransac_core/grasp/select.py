@@ -79,7 +79,9 @@ class GraspSelection:
     """
     Every candidate of a frame (best first), the clusters skipped, and the choice.
 
-    ``best`` is None when there is no candidate; ``reason`` then says why.
+    ``best`` is None when there is no candidate; ``reason`` then says why. ``xyz`` (N, 3)
+    and ``labels`` (N,) are the cloud the choice was made on (camera frame; references, not
+    copies), which a pick checks its moves against; None when not kept.
     """
 
     candidates: GraspCandidates
@@ -87,6 +89,8 @@ class GraspSelection:
     table_label: int | None
     best: GraspChoice | None
     reason: str | None
+    xyz: np.ndarray | None = None
+    labels: np.ndarray | None = None
 
 
 def _fmt_mm(value_m: float) -> str:
@@ -231,7 +235,8 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
         reason = (f'no cluster to pick besides the table (label {table_label})' if not skipped
                   else f'all {len(skipped)} clusters skipped; first: label '
                   f'{skipped[0].label}: {skipped[0].reason}')
-        return GraspSelection(candidates, tuple(skipped), table_label, None, reason)
+        return GraspSelection(candidates, tuple(skipped), table_label, None, reason, xyz,
+                              labels)
     position = int(np.searchsorted(clusters.labels, candidates.cluster[0]))
     point = candidates.point[0]
     best = GraspChoice(
@@ -239,7 +244,7 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
         rotation=tool_rotation(candidates.approach[0], clusters.rotations[position][:, 0]),
         cluster=int(candidates.cluster[0]), score=float(candidates.score[0]),
         height_m=float(_above_table(point, clusters, table)))
-    return GraspSelection(candidates, tuple(skipped), table_label, best, None)
+    return GraspSelection(candidates, tuple(skipped), table_label, best, None, xyz, labels)
 
 
 def select_grasp_in_frame(frame: Frame, labels: np.ndarray,

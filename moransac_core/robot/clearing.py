@@ -19,6 +19,7 @@ import numpy as np
 
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.grasp.select import GraspSelection
+from moransac_core.robot.clearance import SceneCloud
 from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
 from moransac_core.robot.pick import PickController, PickOutcome
 from moransac_core.robot.transforms import as_transform
@@ -156,8 +157,11 @@ class TableClearer:
             return None
         index, target = chosen
         candidates = selection.candidates
+        scene = None
+        if selection.xyz is not None and selection.labels is not None:
+            scene = SceneCloud(selection.xyz, selection.labels, int(candidates.cluster[index]))
         outcome = self.controller.pick(candidates.point[index], candidates.approach[index],
-                                       T_base_tcp_capture)
+                                       T_base_tcp_capture, scene=scene)
         attempt = Attempt(target, int(candidates.cluster[index]), outcome)
         self._book(attempt)
         return attempt

@@ -187,7 +187,7 @@ def _box_corners(centre: tuple[float, float, float],
 
 DEFAULT_TOOL_BODY_POINTS_M = (
     *_box_corners((0.0, -0.075, -0.10), (0.045, 0.0125, 0.0125)),  # a D435 at the camera
-    0.02, 0.0, -0.03, -0.02, 0.0, -0.03, 0.0, 0.02, -0.03, 0.0, -0.02, -0.03)  # the holder
+    *_box_corners((0.0, 0.0, -0.035), (0.02, 0.02, 0.01)))  # the cup holder
 """The tool body of :class:`SafetyConfig` by default, TCP frame, flattened x, y, z."""
 
 
@@ -210,9 +210,14 @@ class SafetyConfig:
     cup_radius_m : the suction cup's rim, a circle about the TCP in the tool's xy plane: its
         lowest point (lower than the TCP whenever the tool tilts) stays above the floor too.
     tool_body_points_m : points of the tool's body in the TCP frame, x, y, z flattened (a
-        multiple of 3 numbers), each kept above the floor: by default the eight corners of a
-        D435 (90 x 25 x 25 mm) at the default hand-eye's camera origin (0, -0.075, -0.10)
-        and four points of a 20 mm cup holder 30 mm up the tool. Measure your own tool.
+        multiple of 3 numbers), each kept above the floor. Each group of 8 points in turn
+        is one shape (the box they span) of the path check
+        (:mod:`~moransac_core.robot.clearance`): by default the eight corners of a D435
+        (90 x 25 x 25 mm) at the default hand-eye's camera origin (0, -0.075, -0.10) and the
+        eight of a 40 x 40 x 20 mm cup holder 25-45 mm up the tool. Measure your own tool.
+    path_clearance_m : no point of the captured cloud may come closer than this to the
+        tool's shapes along a pick's moves (the cup, the body shapes), and points less than
+        this above the target's surface are the target's own.
 
     """
 
@@ -225,6 +230,7 @@ class SafetyConfig:
     max_tool_tilt_deg: float = 45.0
     cup_radius_m: float = 0.015
     tool_body_points_m: tuple[float, ...] = DEFAULT_TOOL_BODY_POINTS_M
+    path_clearance_m: float = 0.01
 
     def __post_init__(self) -> None:
         _vector_field(self, 'workspace_min_m', 3)
@@ -247,6 +253,8 @@ class SafetyConfig:
                 and all(is_number(v) and abs(v) <= 1.0 for v in points)):
             fail(self, 'tool_body_points_m', 'x, y, z triples flattened, each within 1 m')
         object.__setattr__(self, 'tool_body_points_m', tuple(float(v) for v in points))
+        if not (is_number(self.path_clearance_m) and 0.001 <= self.path_clearance_m <= 0.1):
+            fail(self, 'path_clearance_m', 'a number in [0.001, 0.1] m')
 
 
 @dataclass(frozen=True)

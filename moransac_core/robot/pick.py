@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from moransac_core.robot.clearance import SceneCloud, check_clearance, obstacles_above_target
 from moransac_core.robot.config import RobotSetup
 from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
 from moransac_core.robot.interface import Robot
@@ -132,7 +133,7 @@ class PickOutcome:
 
 
 def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: object,
-              setup: RobotSetup) -> PickPlan:
+              setup: RobotSetup, scene: SceneCloud | None = None) -> PickPlan:
     """
     Return the checked plan of a pick, or raise SafetyError (nothing is sent either way).
 
@@ -142,6 +143,9 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
     approach_cam : (3,) approach direction in that frame, into the surface.
     T_base_tcp_capture : the TCP pose when the frame was captured, a (6,) UR pose or (4, 4).
     setup : hand-eye, pick and safety configuration.
+    scene : the cloud the target was chosen on: when given, no point of it (but the
+        target's) may lie in the tool's path on any move
+        (:func:`~moransac_core.robot.clearance.check_clearance`).
 
     """
     pick, safety = setup.pick, setup.safety
@@ -175,6 +179,8 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
         Waypoint('place', np.array(pick.place_pose), pick.move_speed_m_s, pick.accel_m_s2),
         Waypoint('observe', np.array(pick.observe_pose), pick.move_speed_m_s, pick.accel_m_s2),
     )
+    obstacles = (obstacles_above_target(scene, T_base_cam, target, approach, safety)
+                 if scene is not None else None)
     previous = matrix_to_pose(T_base_tcp)
     for waypoint in waypoints:
         check_pose(waypoint.pose, safety, waypoint.name)
@@ -182,6 +188,8 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
         # Along the move too: the tool turning on the way can tilt further, or bring its
         # rim or body lower, than at either end.
         check_path(previous, waypoint.pose, safety, waypoint.name)
+        if obstacles is not None:
+            check_clearance(previous, waypoint.pose, obstacles, safety, waypoint.name)
         previous = waypoint.pose
     return PickPlan(T_base_cam, target, approach, waypoints)
 
@@ -212,11 +220,14 @@ class PickController:
             self.robot.move_linear(pick.observe_pose, pick.move_speed_m_s, pick.accel_m_s2)
         return self.robot.tcp_pose()
 
-    def pick(self, point_cam: object, approach_cam: object,
-             T_base_tcp_capture: object) -> PickOutcome:
-        """Plan, check and run one pick (see the module docstring); never leaves suction on."""
+    def pick(self, point_cam: object, approach_cam: object, T_base_tcp_capture: object,
+             scene: SceneCloud | None = None) -> PickOutcome:
+        """
+        Plan, check and run one pick (see the module docstring; ``scene`` as
+        :func:`plan_pick` takes it); never leaves suction on.
+        """
         try:
-            plan = plan_pick(point_cam, approach_cam, T_base_tcp_capture, self.setup)
+            plan = plan_pick(point_cam, approach_cam, T_base_tcp_capture, self.setup, scene)
             self._check_start(T_base_tcp_capture)
         except SafetyError as error:
             log.warning('pick refused before any command: %s', error)
@@ -357,7 +368,7 @@ class _Run:
 
 def execute_pick(robot: Robot, point_cam: object, approach_cam: object,
                  T_base_tcp_capture: object, setup: RobotSetup,
-                 dry_run: bool | None = None) -> PickOutcome:
+                 dry_run: bool | None = None, scene: SceneCloud | None = None) -> PickOutcome:
     """Run one pick with a throwaway :class:`PickController` (see :meth:`PickController.pick`)."""
     return PickController(robot, setup, dry_run).pick(point_cam, approach_cam,
-                                                      T_base_tcp_capture)
+                                                      T_base_tcp_capture, scene)
