@@ -74,6 +74,10 @@ grasp_planner:
       release_retries: 2            # reconnects tried to switch suction off after a lost link
       max_capture_drift_m: 0.01     # the TCP may not move further than this since the capture
       retreat_on_vacuum_failure: true
+      contact: vacuum               # vacuum: suction on at pre-grasp, the seal stops the approach |
+                                    # force: a TCP force change stops it | position: push_depth_m past
+      contact_overtravel_m: 0.015   # vacuum/force: at most this far past the estimated surface
+      contact_force_n: 15.0         # force: the change that means contact (CB3: estimated, noisy)
     hand_eye:
       # T_tcp_cam: maps points in the D435's colour optical frame (x right, y down, z forward)
       # into the TCP frame (the suction cup's tip). A placeholder for a wrist mount with the

@@ -23,7 +23,11 @@ from moransac_core.robot import (
 )
 from moransac_core.robot.transforms import invert_transform, pose_to_matrix, transform_points
 
-SETUP = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False))
+# The sequences below are those of a position contact (the approach goes push_depth_m past
+# the estimated surface, then suction on); the vacuum and force contacts are
+# test_robot_contact.py's.
+SETUP = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False),
+                pick=replace(RobotSetup().pick, contact='position'))
 OBSERVE = np.array(SETUP.pick.observe_pose)
 DOWN_CAM = np.array([0.0, 0.0, 1.0])  # the camera looks straight down at the observe pose
 
@@ -239,6 +243,6 @@ def test_object_predicate_decides_the_grip() -> None:
 
 
 def test_pick_config_push_depth_zero_touches_the_surface() -> None:
-    setup = replace(SETUP, pick=PickConfig(push_depth_m=0.0))
+    setup = replace(SETUP, pick=PickConfig(push_depth_m=0.0, contact='position'))
     plan = plan_pick(_cam([0.45, 0, 0.05]), DOWN_CAM, OBSERVE, setup)
     assert plan.waypoint('contact').pose[2] == pytest.approx(0.05)

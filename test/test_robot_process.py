@@ -113,6 +113,11 @@ class MidLiftFault(UrRtdeRobot):
                              daemon=True).start()
         super().move_linear(pose, speed_m_s, accel_m_s2)
 
+    def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                           mode: str, force_n: float = 15.0) -> bool:
+        self.moves += 1  # the approach (second move)
+        return super().move_until_contact(pose, speed_m_s, accel_m_s2, mode, force_n)
+
     def _fire_halfway(self, z_m: float) -> None:
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and self._receive.getActualTCPPose()[2] < z_m:

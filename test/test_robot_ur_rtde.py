@@ -60,6 +60,7 @@ class Rig:
         self.pose = list(OBSERVE)
         self.arrive = True                # an asynchronous moveL gets there at once
         self.scaling = 1.0                # getSpeedScalingCombined
+        self.force = [1.0, -2.0, 3.0, 0.0, 0.0, 0.0]  # getActualTCPForce: a CB3's offset
 
     def enter(self, name: str, *args: object) -> None:
         self.calls.append((name, args))
@@ -126,6 +127,9 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
 
         def getSpeedScalingCombined(self):
             return rig.scaling
+
+        def getActualTCPForce(self):
+            return list(rig.force)
 
         def isProtectiveStopped(self):
             return bool(rig.safety_bits >> 2 & 1)
@@ -373,6 +377,40 @@ def test_a_seal_lost_during_a_held_move_stops_the_arm(rig: Rig) -> None:
     robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
 
 
+def test_a_vacuum_contact_stops_the_approach_at_the_seal(rig: Rig) -> None:
+    robot = _robot(move_timeout_margin_s=30.0)
+    robot.connect()
+    rig.arrive = False  # still descending when the cup seals
+    threading.Timer(0.2, lambda: setattr(rig, 'input_bits', 1)).start()
+    assert robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'vacuum')
+    assert rig.names()[-1] == 'stopL' and robot.is_connected
+    # Reaching the waypoint without a seal is no contact (the pick then waits for vacuum).
+    rig.input_bits, rig.arrive = 0, True
+    assert not robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'vacuum')
+
+
+def test_a_seal_before_the_approach_is_refused_before_moving(rig: Rig) -> None:
+    robot = _robot()
+    robot.connect()
+    rig.input_bits = 1
+    with pytest.raises(VacuumError, match='before the approach touched anything'):
+        robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'vacuum')
+    assert 'moveL' not in rig.names()
+
+
+def test_a_force_contact_stops_at_the_change_not_at_the_offset(rig: Rig) -> None:
+    robot = _robot(move_timeout_margin_s=30.0)
+    robot.connect()
+    rig.arrive = False
+    # The reading starts at a 3.7 N offset (tared); 10 N more is under the 15 N threshold, 20
+    # N more is a contact.
+    threading.Timer(0.1, lambda: setattr(rig, 'force', [1.0, -2.0, 13.0, 0, 0, 0])).start()
+    threading.Timer(0.4, lambda: setattr(rig, 'force', [1.0, -2.0, 23.0, 0, 0, 0])).start()
+    start = time.monotonic()
+    assert robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'force', 15.0)
+    assert time.monotonic() - start >= 0.35 and rig.names()[-1] == 'stopL'
+
+
 def test_a_tool_straight_down_arrives_whichever_sign_its_rotation_vector_reads(
         rig: Rig) -> None:
     # [pi, 0, 0] and [-pi, 0, 0] are one orientation; a controller may report either.
@@ -551,8 +589,8 @@ def test_dry_run_pick_against_ur_rtde_never_moves(rig: Rig) -> None:
     # Even a controller told to run sends nothing through a dry-run robot.
     outcome = PickController(robot, setup, dry_run=False).pick(point_cam, approach_cam, OBSERVE)
     assert outcome.ok
-    assert [name for name, _ in robot.dry_run_log] == [
-        'move_linear', 'move_linear', 'suction', 'move_linear', 'move_linear', 'suction',
+    assert [name for name, _ in robot.dry_run_log] == [  # a vacuum contact: suction first
+        'move_linear', 'suction', 'move_linear', 'move_linear', 'move_linear', 'suction',
         'move_linear']
     assert not any(n in rig.names() for n in ('RTDEControlInterface', 'RTDEIOInterface',
                                               'moveL', 'setStandardDigitalOut'))

@@ -31,6 +31,7 @@ import numpy as np
 from moransac_core.config_checks import build_dataclass, fail, is_int, is_number
 from moransac_core.errors import ConfigError
 from moransac_core.robot.errors import SafetyError
+from moransac_core.robot.interface import CONTACT_MODES
 from moransac_core.robot.safety import check_motion, check_pose
 from moransac_core.robot.transforms import translation_quaternion_to_matrix
 
@@ -281,6 +282,16 @@ class PickConfig:
     max_capture_drift_m : the TCP may have moved at most this far since the capture.
     retreat_on_vacuum_failure : after a vacuum failure (the arm is healthy) go back out and
         to the observe pose; other failures leave the arm where it stopped.
+    contact : how the approach finds the surface: ``'vacuum'`` switches suction on at the
+        pre-grasp and stops the approach when the cup seals; ``'force'`` stops it when the
+        TCP force changes by ``contact_force_n``; both go at most ``contact_overtravel_m``
+        past the estimated surface (less where the floor is nearer). ``'position'`` goes
+        ``push_depth_m`` past it and trusts the estimate.
+    contact_overtravel_m : how far past the estimated surface a vacuum or force approach may
+        go looking for it (the depth's error at the range of the capture, plus the cup's
+        compression).
+    contact_force_n : the force change that means contact (``'force'``); on a CB3 the TCP
+        force is estimated from joint currents, with noise of several newtons.
 
     """
 
@@ -299,6 +310,9 @@ class PickConfig:
     release_retries: int = 2
     max_capture_drift_m: float = 0.01
     retreat_on_vacuum_failure: bool = True
+    contact: str = 'vacuum'
+    contact_overtravel_m: float = 0.015
+    contact_force_n: float = 15.0
 
     def __post_init__(self) -> None:
         _vector_field(self, 'observe_pose', 6)
@@ -317,6 +331,12 @@ class PickConfig:
             fail(self, 'release_retries', 'an int in [0, 10]')
         _positive(self, 'max_capture_drift_m')
         _flag(self, 'retreat_on_vacuum_failure')
+        _choice(self, 'contact', CONTACT_MODES)
+        if not (is_number(self.contact_overtravel_m) and self.push_depth_m
+                <= self.contact_overtravel_m <= 0.1):
+            fail(self, 'contact_overtravel_m', f'a number in [push_depth_m '
+                 f'({self.push_depth_m}), 0.1] m')
+        _positive(self, 'contact_force_n', 500.0)
 
 
 @dataclass(frozen=True)

@@ -21,9 +21,15 @@ import numpy as np
 
 from moransac_core.robot.errors import RobotError
 
-__all__ = ['Clock', 'Robot']
+__all__ = ['CONTACT_MODES', 'Clock', 'Robot']
 
 log = logging.getLogger(__name__)
+
+CONTACT_MODES = ('position', 'vacuum', 'force')
+"""How a pick's approach finds the surface (``PickConfig.contact``): ``'position'`` goes to
+``push_depth_m`` past the estimated surface; ``'vacuum'`` (suction on before the approach)
+and ``'force'`` go up to ``contact_overtravel_m`` past it and stop at the seal or the push
+(:meth:`Robot.move_until_contact`)."""
 
 
 class Clock:
@@ -79,6 +85,23 @@ class Robot(ABC):
     @abstractmethod
     def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
         """Move the TCP linearly (in tool space) to the (6,) ``pose``, blocking until there."""
+
+    def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                           mode: str, force_n: float = 15.0) -> bool:
+        """
+        Move linearly toward ``pose`` and stop at the first contact; True when contact
+        stopped the move, False when it reached ``pose`` without one.
+
+        ``mode`` (one of :data:`CONTACT_MODES` but ``'position'``): ``'vacuum'``, the vacuum
+        sensor seals (suction must be on); ``'force'``, the TCP force differs from its value
+        at the start of the move by more than ``force_n`` newtons. A backend that cannot
+        watch during a move moves to ``pose`` and returns False (the pick then waits for the
+        vacuum there, as with ``'position'``).
+        """
+        if mode not in CONTACT_MODES[1:]:
+            raise ValueError(f'contact mode must be one of {CONTACT_MODES[1:]}, got {mode!r}')
+        self.move_linear(pose, speed_m_s, accel_m_s2)
+        return False
 
     @abstractmethod
     def suction(self, on: bool) -> None:

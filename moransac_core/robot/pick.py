@@ -8,16 +8,20 @@ surface, camera frame, e.g. a :class:`~moransac_core.grasp.GraspTarget`) becomes
 waypoints in the base frame:
 
 ``pre_grasp``  ``pre_grasp_offset_m`` back from the target along the approach;
-``contact``    ``push_depth_m`` past the surface along the approach (linear, slow);
+``contact``    past the surface along the approach (linear, slow): ``contact_overtravel_m``
+               for a vacuum or force contact, which stops at the seal or the push
+               (:meth:`~moransac_core.robot.interface.Robot.move_until_contact`), or
+               ``push_depth_m`` with ``contact: position``;
 ``lift``       ``lift_height_m`` straight up from contact;
 ``place``      the configured place pose;
 ``observe``    the configured observe pose.
 
-and the sequence is: move pre_grasp, move contact, suction on, wait for vacuum
-(``vacuum_timeout_s``), move lift, vacuum still there?, move place, vacuum still there?,
-suction off, wait ``release_s``, move observe. The tool's yaw keeps the capture pose's x axis
-(least wrist rotation). Every waypoint, the start pose and every speed pass the safety
-envelope before the first command, or nothing is sent.
+and the sequence is: move pre_grasp, suction on (``contact: vacuum``, the default), move
+contact until the seal (or the force, or the waypoint), suction on (the other modes), wait
+for vacuum (``vacuum_timeout_s``), move lift, vacuum still there?, move place, vacuum still
+there?, suction off, wait ``release_s``, move observe. The tool's yaw keeps the capture
+pose's x axis (least wrist rotation). Every waypoint, the start pose and every speed pass the
+safety envelope before the first command, or nothing is sent.
 
 Aborts. Any error after the first command stops the arm and switches suction off: always,
 since every waypoint lies inside the workspace box above the table, so an object let go falls
@@ -165,7 +169,7 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
     approach = T_base_cam[:3, :3] @ (a_cam / np.linalg.norm(a_cam))
     rotvec = matrix_to_rotvec(rotation_from_approach(approach, T_base_tcp[:3, 0]))
     up = np.array([0.0, 0.0, 1.0])
-    contact = target + pick.push_depth_m * approach
+    contact = target + _contact_depth(target, approach, setup) * approach
 
     def pose(position: np.ndarray) -> np.ndarray:
         return np.concatenate([position, rotvec])
@@ -192,6 +196,23 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
             check_clearance(previous, waypoint.pose, obstacles, safety, waypoint.name)
         previous = waypoint.pose
     return PickPlan(T_base_cam, target, approach, waypoints)
+
+
+def _contact_depth(target: np.ndarray, approach: np.ndarray, setup: RobotSetup) -> float:
+    """
+    How far past the estimated surface the approach's waypoint lies: ``push_depth_m`` for
+    ``'position'``; else ``contact_overtravel_m``, shortened where the floor is nearer (but
+    never below ``push_depth_m``: what the floor then refuses, it refuses in every mode).
+    """
+    pick, safety = setup.pick, setup.safety
+    if pick.contact == 'position':
+        return pick.push_depth_m
+    depth = pick.contact_overtravel_m
+    down = -float(approach[2])
+    if down > 1e-9:
+        floor = safety.table_z_m + safety.min_height_above_table_m
+        depth = min(depth, (float(target[2]) - floor) / down)
+    return max(depth, pick.push_depth_m)
 
 
 class PickController:
@@ -268,6 +289,7 @@ class _Run:
         self.stage = 'plan'
         self.suction_maybe_on = False
         self.vacuum_seen = False
+        self.contact_found: bool | None = None  # the approach stopped at a contact
 
     def _move(self, name: str) -> None:
         self.stage = name
@@ -289,13 +311,25 @@ class _Run:
             raise VacuumError(f'vacuum lost during {during}')
 
     def execute(self) -> PickOutcome:
-        robot = self.robot
+        robot, pick = self.robot, self.setup.pick
         try:
             self._move('pre_grasp')
-            self._move('contact')
-            self.stage = 'suction_on'
-            self.suction_maybe_on = True
-            robot.suction(True)
+            if pick.contact == 'vacuum':  # on before the approach: the seal stops it
+                self.stage = 'suction_on'
+                self.suction_maybe_on = True
+                robot.suction(True)
+            if pick.contact == 'position':
+                self._move('contact')
+            else:
+                self.stage = 'contact'
+                waypoint = self.plan.waypoint('contact')
+                self.contact_found = robot.move_until_contact(
+                    waypoint.pose, waypoint.speed_m_s, waypoint.accel_m_s2, pick.contact,
+                    pick.contact_force_n)
+            if pick.contact != 'vacuum':
+                self.stage = 'suction_on'
+                self.suction_maybe_on = True
+                robot.suction(True)
             self.stage = 'vacuum'
             self._wait_vacuum()
             # Held: every move now watches the seal (a lost object stops the arm mid-move);

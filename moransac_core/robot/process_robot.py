@@ -76,7 +76,8 @@ _SETTLE_PERIODS = 10  # UrRtdeRobot's wait, in RTDE periods, after a refused mov
 #: The errors a worker's failure is raised as in the parent, by class name.
 _ERRORS: dict[str, type[RobotError]] = {name: getattr(errors, name) for name in errors.__all__}
 #: What the parent may ask of the worker: ``name -> is it a property``.
-_OFFERED = {'connect': False, 'tcp_pose': False, 'move_linear': False, 'suction': False,
+_OFFERED = {'connect': False, 'tcp_pose': False, 'move_linear': False,
+            'move_until_contact': False, 'suction': False,
             'vacuum_ok': False, 'stop': False, 'is_connected': True, 'is_live': True,
             'watch_vacuum': False, 'clear_stop': False}
 
@@ -478,6 +479,25 @@ class ProcessRobot(CommandGate, Robot):
             bound = self.move_deadline_s(start, target, speed_m_s, accel_m_s2)
             self._call('moveL', 'move_linear', [float(v) for v in target], float(speed_m_s),
                        float(accel_m_s2), timeout_s=bound, heartbeat_s=self.heartbeat_s)
+
+    def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                           mode: str, force_n: float = 15.0) -> bool:
+        """
+        Check the move here, then :meth:`UrRtdeRobot.move_until_contact` in the worker,
+        bounded as :meth:`move_linear`; True when a contact stopped it.
+        """
+        if mode not in ('vacuum', 'force'):
+            raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
+        target = self._gated_move(pose, speed_m_s, accel_m_s2)
+        if target is None:
+            return False
+        with self._lock:
+            start = self.tcp_pose()
+            bound = self.move_deadline_s(start, target, speed_m_s, accel_m_s2)
+            return bool(self._call('moveL until contact', 'move_until_contact',
+                                   [float(v) for v in target], float(speed_m_s),
+                                   float(accel_m_s2), mode, float(force_n), timeout_s=bound,
+                                   heartbeat_s=self.heartbeat_s))
 
     def suction(self, on: bool) -> None:
         """Switch the ejector's output in the worker."""

@@ -103,9 +103,14 @@ class SimRobot(Robot):
     safety : every move is checked against it first (SafetyError, nothing recorded).
     start_pose : (6,) initial TCP pose; the default :class:`PickConfig` observe pose.
     faults : what to break.
-    object_present : whether an object is under the cup when suction goes on: a flag, or a
-        predicate of the (6,) TCP pose at that moment.
-    vacuum_rise_s : time from suction on to vacuum with an object under the cup.
+    object_present : whether an object is under the cup when it touches with suction on: a
+        flag, or a predicate of the (6,) TCP pose at that moment.
+    vacuum_rise_s : time from the cup touching with suction on to vacuum, with an object
+        under it.
+    surface_z_m : the top of the object (base z): the cup touches when the TCP is at or
+        below it, and :meth:`move_until_contact` stops where its path reaches it. None: the
+        cup touches at the end of every move (a contact move's end is the contact), never
+        during one.
     clock : the fake clock (one is made when omitted).
     connect_timeout_s : how long a hanging connect takes on the fake clock.
 
@@ -116,12 +121,13 @@ class SimRobot(Robot):
                  faults: SimFaults | None = None,
                  object_present: bool | Callable[[np.ndarray], bool] = True,
                  vacuum_rise_s: float = 0.05, clock: SimClock | None = None,
-                 connect_timeout_s: float = 5.0) -> None:
+                 connect_timeout_s: float = 5.0, surface_z_m: float | None = None) -> None:
         self.safety = safety if safety is not None else SafetyConfig()
         self.faults = faults if faults is not None else SimFaults()
         self.clock = clock if clock is not None else SimClock()
         self.object_present = object_present
         self.vacuum_rise_s = float(vacuum_rise_s)
+        self.surface_z_m = None if surface_z_m is None else float(surface_z_m)
         self.connect_timeout_s = float(connect_timeout_s)
         start = PickConfig().observe_pose if start_pose is None else start_pose
         self.pose = np.asarray(start, dtype=float).copy()
@@ -136,6 +142,7 @@ class SimRobot(Robot):
         self._watching_vacuum = False
         self._commands = 0
         self._grip_at: float | None = None  # fake time vacuum is (or would be) reached
+        self._in_air = False  # without a surface model: during a contact move
 
     @property
     def commands(self) -> list[str]:
@@ -220,6 +227,7 @@ class SimRobot(Robot):
             raise RobotConnectionError(f'sim: connection dropped during move {k}')
         self.clock.sleep(duration)
         self.pose = target.copy()
+        self._touch()
         if self._watching_vacuum and not self.vacuum_ok():  # checked once, at the end
             raise VacuumError(f'sim: vacuum lost during move {k}')
         if k == faults.hang_on_move and 'hang_move' not in self._link_fault_used:
@@ -227,17 +235,63 @@ class SimRobot(Robot):
             self._connected = False
             raise RobotTimeoutError(f'sim: no answer during move {k}')
 
+    def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                           mode: str, force_n: float = 15.0) -> bool:
+        """
+        See :meth:`Robot.move_until_contact`: with ``surface_z_m`` the move stops where its
+        path first reaches the surface, with an object there (True); else it ends at
+        ``pose``, where the cup touches (False).
+        """
+        if mode not in ('vacuum', 'force'):
+            raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
+        self._grip_at = None if self._grip_at is None or self.clock.now() < self._grip_at \
+            else self._grip_at  # a seal already made stays; one pending was in the air
+        start = self.pose.copy()
+        surface = self.surface_z_m
+        end = np.asarray(pose, dtype=float)
+        stop_at = None
+        if surface is not None and start[2] > surface >= end[2]:
+            fraction = (start[2] - surface) / (start[2] - end[2])
+            stop_at = start.copy()
+            stop_at[:3] = start[:3] + fraction * (end[:3] - start[:3])
+            present = self.object_present
+            if not (present(stop_at.copy()) if callable(present) else bool(present)):
+                stop_at = None  # nothing there to push on or seal
+        self._in_air = True
+        try:
+            if stop_at is None:
+                self.move_linear(pose, speed_m_s, accel_m_s2)
+                return False
+            check_pose(pose, self.safety, 'move_until_contact')  # the whole move is checked
+            self.move_linear(stop_at, speed_m_s, accel_m_s2)
+            return True
+        finally:
+            self._in_air = False
+            self._touch()
+
+    def _touching(self) -> bool:
+        if self.surface_z_m is not None:
+            return bool(self.pose[2] <= self.surface_z_m + 1e-9)
+        return not self._in_air
+
+    def _touch(self) -> None:
+        """Start the seal when the cup touches an object with suction on."""
+        if not self.suction_on or self._grip_at is not None or not self._touching():
+            return
+        present = self.object_present
+        under_cup = present(self.pose.copy()) if callable(present) else bool(present)
+        if under_cup and not self.faults.vacuum_never:
+            self._grip_at = self.clock.now() + self.vacuum_rise_s
+
     def suction(self, on: bool) -> None:
         """See :meth:`Robot.suction`."""
         self._record('suction', bool(on))
-        if on and not self.suction_on:
-            present = self.object_present
-            under_cup = present(self.pose.copy()) if callable(present) else bool(present)
-            self._grip_at = (self.clock.now() + self.vacuum_rise_s
-                             if under_cup and not self.faults.vacuum_never else None)
+        was_on = self.suction_on
+        self.suction_on = bool(on)
         if not on:
             self._grip_at = None
-        self.suction_on = bool(on)
+        elif not was_on:
+            self._touch()
 
     def vacuum_ok(self) -> bool:
         """See :meth:`Robot.vacuum_ok`."""

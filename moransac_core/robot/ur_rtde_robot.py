@@ -479,9 +479,28 @@ class UrRtdeRobot(CommandGate, Robot):
         stopped by :meth:`request_stop` MotionStoppedError (and so is every move after it
         until :meth:`clear_stop`); the link stays usable.
         """
+        self._move(pose, speed_m_s, accel_m_s2, None)
+
+    def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
+                           mode: str, force_n: float = 15.0) -> bool:
+        """
+        See :meth:`Robot.move_until_contact`: an asynchronous ``moveL`` whose watcher also
+        reads the vacuum sensor (``'vacuum'``) or ``getActualTCPForce`` (``'force'``, its
+        change from the first reading of the move) every poll, and sends ``stopL`` at the
+        contact. A seal already made before the move started is refused (VacuumError: the
+        cup is blocked or the sensor is wired wrongly), since it would stop nothing.
+        """
+        if mode not in ('vacuum', 'force'):
+            raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
+        return bool(self._move(pose, speed_m_s, accel_m_s2, (mode, float(force_n))))
+
+    def _move(self, pose: object, speed_m_s: float, accel_m_s2: float,
+              contact: tuple[str, float] | None) -> bool:
+        """The checked, watched ``moveL`` of :meth:`move_linear` and
+        :meth:`move_until_contact`; True when a contact stopped it."""
         target = self._gated_move(pose, speed_m_s, accel_m_s2)
         if target is None:
-            return
+            return False
         control = self._need('control')
         if self.protective_stopped():
             raise self._diagnose('moveL', None)
@@ -489,6 +508,9 @@ class UrRtdeRobot(CommandGate, Robot):
             raise MotionStoppedError('moveL: not sent, a stop was requested (clear_stop() '
                                      'allows moves again)')
         start = self.tcp_pose()
+        if contact is not None and contact[0] == 'vacuum' and self.vacuum_ok():
+            raise VacuumError('vacuum before the approach touched anything: the cup is '
+                              'blocked or the vacuum input is wired or configured wrongly')
         # Asynchronous: ur_rtde's control script runs the move in a thread and keeps reading
         # commands, so a stopL reaches the arm during the move (a blocking moveL runs inline
         # and cannot be stopped until it ends).
@@ -496,7 +518,8 @@ class UrRtdeRobot(CommandGate, Robot):
                           float(accel_m_s2), True)
         if done is False:
             self._settled_error('moveL')
-        self._watch_move(target, move_duration_s(start, target, speed_m_s, accel_m_s2))
+        return self._watch_move(target, move_duration_s(start, target, speed_m_s, accel_m_s2),
+                                contact)
 
     def _settled_error(self, what: str) -> None:
         """Raise the clearest error for a refused or failed move."""
@@ -510,9 +533,11 @@ class UrRtdeRobot(CommandGate, Robot):
             time.sleep(1.0 / self.config.rtde_frequency_hz)
         raise self._diagnose(what, None)
 
-    def _watch_move(self, target: np.ndarray, duration_s: float) -> None:
+    def _watch_move(self, target: np.ndarray, duration_s: float,
+                    contact: tuple[str, float] | None = None) -> bool:
         """
-        Poll an asynchronous move until the TCP is steady at ``target``.
+        Poll an asynchronous move until the TCP is steady at ``target`` (False) or, with
+        ``contact`` (``(mode, force_n)``), until the contact, where it is stopped (True).
 
         The move may take ``duration_s`` stretched by the controller's speed scaling (the
         slider times its own scaling: ``getSpeedScalingCombined``, read every poll and
@@ -528,12 +553,17 @@ class UrRtdeRobot(CommandGate, Robot):
         progress, last, steady = 0.0, time.monotonic(), 0
         started, previous = last, None
 
-        def read() -> tuple[int, list, float, bool | None]:
+        mode, force_limit = contact if contact is not None else (None, math.inf)
+        sense_vacuum = self._watching_vacuum or mode == 'vacuum'
+        tare: np.ndarray | None = None
+
+        def read() -> tuple[int, list, float, bool | None, list | None]:
             # One bounded call (one thread) for the whole poll: the receive interface's
             # cached state.
             return (int(receive.getSafetyStatusBits()), list(receive.getActualTCPPose()),
                     float(receive.getSpeedScalingCombined()),
-                    self._vacuum_reading(receive) if self._watching_vacuum else None)
+                    self._vacuum_reading(receive) if sense_vacuum else None,
+                    list(receive.getActualTCPForce()) if mode == 'force' else None)
 
         while True:
             if self.on_poll is not None:
@@ -543,7 +573,7 @@ class UrRtdeRobot(CommandGate, Robot):
             if not self.is_connected:
                 raise self._diagnose('moveL', None)
             try:
-                bits, reading, scaling, sealed = self._call('moveL state', read)
+                bits, reading, scaling, sealed, force = self._call('moveL state', read)
             except RobotTimeoutError as error:
                 if not self._links_up():
                     raise RobotConnectionError(f'moveL: the connection to {cfg.ip} was '
@@ -554,9 +584,24 @@ class UrRtdeRobot(CommandGate, Robot):
                 raise safety  # the controller has stopped the arm itself
             if self._stop_requested.is_set():
                 self._stop_after('moveL', MotionStoppedError('moveL: stopped on request'))
-            if sealed is False:
+            if self._watching_vacuum and sealed is False:
                 self._stop_after('moveL', VacuumError('vacuum lost during the move; the arm '
                                                       'was stopped'))
+            if mode == 'vacuum' and sealed:
+                self.stop()
+                log.info('moveL: the cup sealed; stopped at the contact')
+                return True
+            if force is not None:
+                wrench = np.asarray(force, dtype=float)
+                if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+                    raise RobotError(f'getActualTCPForce returned {force!r}, not 6 numbers')
+                tare = wrench[:3] if tare is None else tare
+                change = float(np.linalg.norm(wrench[:3] - tare))
+                if change > force_limit:
+                    self.stop()
+                    log.info('moveL: the TCP force changed by %.1f N; stopped at the contact',
+                             change)
+                    return True
             pose = np.asarray(reading, dtype=float)
             if pose.shape != (6,) or not np.all(np.isfinite(pose)):
                 raise RobotError(f'getActualTCPPose returned {reading!r}, not 6 numbers')
@@ -570,7 +615,7 @@ class UrRtdeRobot(CommandGate, Robot):
                     and rotation_angle(pose, target) <= _AT_TARGET_RAD):
                 steady += 1
                 if steady >= 2:
-                    return
+                    return False
             else:
                 steady = 0
             now = time.monotonic()
