@@ -1,6 +1,7 @@
-# Parameters of the grasp_planner node: target.* (moransac_core.grasp.GraspConfig) and clear.*
-# (moransac_core.robot.clearing.ClearConfig) defaults; the robot cell (dry_run, robot.*, safety.*,
-# pick.*, hand_eye.*) is in config/robot.yaml, passed as a second --params-file.
+# Parameters of the grasp_planner node: target.* (moransac_core.grasp.GraspConfig), clear.*
+# (moransac_core.robot.clearing.ClearConfig) and frames.* (moransac_core.robot.frames.FramesConfig:
+# the TF frame ids, see docs/UR5_LIVE.md "Frames and TF") defaults; the robot cell (dry_run,
+# robot.*, safety.*, pick.*, hand_eye.*) is in config/robot.yaml, passed as a second --params-file.
 # test_config_mirrors.py holds them equal.
 grasp_planner:
   ros__parameters:
@@ -28,3 +29,9 @@ grasp_planner:
       max_picks: 30
       fresh_cloud_timeout_s: 10.0
       capture_latency_s: 2.0
+    frames:
+      base_frame: base
+      tcp_frame: moransac_tcp
+      camera_frame: camera_color_optical_frame
+      publish_tf: true
+      tf_publish_hz: 10.0

@@ -8,6 +8,20 @@ direction, into the surface) and ``/moransac/grasp_marker`` (an arrow along the 
 and ``/moransac/grasp_state`` (std_msgs/String, one JSON object per change: state, detail,
 picks, failures).
 
+Frames (``frames.*``, :class:`moransac_core.robot.frames.FramesConfig`): with each target, when
+the TCP pose the cloud was captured at is known (the arm at rest, the cloud arrived
+``clear.capture_latency_s`` after it came to rest), ``moransac/grasp_pose_base`` (relative:
+``/moransac/grasp_pose_base`` without a namespace) is the same grasp in ``frames.base_frame``,
+``T_base_tcp @ T_tcp_cam @`` the grasp, stamped as the cloud. For each planned pick (dry run
+included) it is published again at the plan's target with the tool's rotation at contact, and
+``moransac/grasp_waypoints`` (MarkerArray, base frame: DELETEALL, then a sphere and a label
+per waypoint and a line through them, expiring after a minute) shows the moves; a refused plan
+clears them. With ``frames.publish_tf`` and tf2_msgs installed, ``base -> moransac_tcp`` goes on
+``/tf`` at ``frames.tf_publish_hz`` (the TCP pose, read in the motion callback group, so not
+during a move: the backends serialise their calls) and ``moransac_tcp ->
+camera_color_optical_frame`` (the hand-eye) on ``/tf_static`` (reliable, transient local,
+depth 1). Without tf2_msgs the node says so once and publishes no TF.
+
 Services (std_srvs/Trigger): ``~/pick`` runs one pick from the latest clusters captured with
 the arm at rest at the observe pose (it moves there first when it stands elsewhere, as after
 an abort); ``~/clear_table`` repeats picks until no target is left or a limit is hit
@@ -17,6 +31,15 @@ so it answers during a pick; the pick's abort releases suction) and ends a clear
 ``~/observe`` moves to the observe pose; ``~/release`` switches suction off on request. A
 cloud counts as captured at rest when it arrived ``clear.capture_latency_s`` or more after
 the arm came to rest, by this machine's clock (camera and bag stamps run on other clocks).
+
+Suction rules. The abort rule (the pick's): a pick that aborts stops the arm and switches
+suction off; when it could not (a lost link), the node switches it off right after the next
+reconnect, from a 2 s retry. The held-object rule (shutdown, :meth:`GraspPlannerNode.close`):
+the arm is stopped; suction is switched off only when the vacuum sensor shows no seal (nothing
+held) or the TCP is at the place pose (within ``pick.max_capture_drift_m``); otherwise it is
+left ON, since an object dropped over the clutter from wherever the arm stopped is worse than
+one held, and an error says so and how to release it (``~/release`` before shutting down, or
+the pendant). ``~/release`` always switches suction off, wherever the arm is. Never in dry run.
 
 The robot: ``robot.backend`` (``sim`` or ``ur_rtde``), ``robot.ip`` and the other
 ``robot.*`` wiring, ``safety.*`` (workspace box, caps), ``pick.*`` (poses, speeds),
@@ -32,15 +55,16 @@ import sys
 import threading
 import time
 from dataclasses import fields, replace
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker
+from visualization_msgs.msg import Marker, MarkerArray
 
 from moransac_core.errors import MoransacError
 from moransac_core.grasp import STRATEGIES, GraspConfig, GraspSelection, select_grasp
@@ -49,6 +73,7 @@ from moransac_core.robot import (
     MotionStoppedError,
     PickConfig,
     PickController,
+    PickOutcome,
     RobotConfig,
     RobotError,
     RobotSetup,
@@ -59,8 +84,18 @@ from moransac_core.robot import (
 )
 from moransac_core.robot.clearing import Attempt, ClearConfig, TableClearer
 from moransac_core.robot.config import BACKENDS
+from moransac_core.robot.frames import (
+    TF_HZ_RANGE,
+    FramesConfig,
+    camera_transform,
+    grasp_in_base,
+    planned_grasp_in_base,
+    tcp_transform,
+    waypoint_transforms,
+)
+from moransac_core.robot.interface import CONTACT_MODES
 from moransac_ros.conversions import ConversionError, pointcloud2_to_array
-from moransac_ros.markers import grasp_marker, pose_msg
+from moransac_ros.markers import grasp_marker, pose_msg, waypoint_markers
 from moransac_ros.params import (
     ParamSpec,
     dataclass_from_params,
@@ -70,10 +105,24 @@ from moransac_ros.params import (
 from moransac_ros.qos import output_qos
 from moransac_ros.runner import run_node, spin
 from moransac_ros.segmenter import CLUSTERS_TOPIC
+from moransac_ros.tf_frames import (
+    STATIC_TF_TOPIC,
+    TF_TOPIC,
+    pose_from_matrix,
+    static_tf_qos,
+    tf_message_type,
+    tf_qos,
+    transform_msg,
+)
+
+__all__ = ['MARKER_TOPIC', 'POSE_BASE_TOPIC', 'POSE_TOPIC', 'STATE_TOPIC', 'WAYPOINTS_TOPIC',
+           'GraspPlannerNode', 'grasp_planner_specs', 'main', 'setup_from_params']
 
 POSE_TOPIC = '/moransac/grasp_pose'
 MARKER_TOPIC = '/moransac/grasp_marker'
 STATE_TOPIC = '/moransac/grasp_state'
+POSE_BASE_TOPIC = 'moransac/grasp_pose_base'  # relative: a namespace applies
+WAYPOINTS_TOPIC = 'moransac/grasp_waypoints'
 LOG_PERIOD_S = 5.0
 RELEASE_RETRY_S = 2.0
 TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90.0),
@@ -82,7 +131,7 @@ TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90
 """What ``ros2 param describe`` shows; GraspConfig validates every field."""
 _CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
             'robot.suction_output': ('standard', 'tool'),
-            'robot.vacuum_input': ('digital', 'analog')}
+            'robot.vacuum_input': ('digital', 'analog'), 'pick.contact': CONTACT_MODES}
 
 
 def grasp_planner_specs() -> list[ParamSpec]:
@@ -99,6 +148,8 @@ def grasp_planner_specs() -> list[ParamSpec]:
         *specs_from_dataclass('pick', PickConfig, read_only=True),
         *specs_from_dataclass('hand_eye', HandEye, read_only=True),
         *specs_from_dataclass('clear', ClearConfig, read_only=True),
+        *specs_from_dataclass('frames', FramesConfig, {'tf_publish_hz': TF_HZ_RANGE},
+                              read_only=True),
     ]
     return [replace(s, choices=_CHOICES[s.name]) if s.name in _CHOICES else s for s in specs]
 
@@ -116,12 +167,14 @@ def setup_from_params(values: dict) -> RobotSetup:
 class GraspPlannerNode(Node):
     """Suction targets of every cluster cloud and picks on request; see the module docstring."""
 
-    def __init__(self) -> None:
-        super().__init__('grasp_planner')
+    def __init__(self, **node_options: Any) -> None:
+        """``node_options`` go to :class:`rclpy.node.Node` (a test's context, overrides)."""
+        super().__init__('grasp_planner', **node_options)
         values = declare_parameters(self, grasp_planner_specs())
         self._config = dataclass_from_params('target', GraspConfig, values)
         self._setup = setup_from_params(values)
         self._clearer_config = dataclass_from_params('clear', ClearConfig, values)
+        self._frames = dataclass_from_params('frames', FramesConfig, values)
         self._robot = make_robot(self._setup)
         driver = self._setup.driver
         self.get_logger().warning(
@@ -133,12 +186,15 @@ class GraspPlannerNode(Node):
         self._fresh = threading.Condition()
         self._rest_since_ns: int | None = None  # clouds stamped before this saw the arm move
         self._rest_pose: np.ndarray | None = None
+        self._moving = False  # a move may be under way: no cloud now was taken at rest
         self._counts = {'picks': 0, 'failures': 0}
         self._arm_fault: str | None = None  # a pick's arm fault: reconnect before the next
         self._release_pending = False  # the pick could not switch suction off: on reconnect
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
         self._state = self.create_publisher(String, STATE_TOPIC, output_qos(depth=10))
+        self._pose_base = self.create_publisher(PoseStamped, POSE_BASE_TOPIC, output_qos())
+        self._waypoints = self.create_publisher(MarkerArray, WAYPOINTS_TOPIC, output_qos())
         clouds, motion = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
         self.create_subscription(PointCloud2, CLUSTERS_TOPIC, self._on_clusters,
                                  output_qos(depth=1), callback_group=clouds)
@@ -152,6 +208,10 @@ class GraspPlannerNode(Node):
         self._stop_requested = threading.Event()
         # Suction a failed pick could not switch off is retried at once, not at the next pick.
         self.create_timer(RELEASE_RETRY_S, self._retry_release, callback_group=motion)
+        self._tf: Any = None  # the /tf publisher, when TF is broadcast
+        self._tf_static: Any = None
+        self._tf_message: type | None = None
+        self._start_tf(motion)
         self._connect()
         self._publish_state('idle', 'ready' if self._robot.is_connected else 'robot offline')
 
@@ -173,13 +233,15 @@ class GraspPlannerNode(Node):
             if self._release_pending:
                 self._robot.suction(False)
                 self._release_pending = False
-                self.get_logger().warning('suction switched off after reconnecting (the '
-                                          'failed pick could not)')
+                self.get_logger().warning(
+                    'abort rule: suction switched off after reconnecting (a pick that aborts '
+                    'releases suction; the aborted pick could not, its link was down)')
             self._rest_pose = self._robot.tcp_pose()
         except RobotError as exc:
             self.get_logger().error(f'robot not connected: {exc}')
             return False
         self._rest_since_ns = time.monotonic_ns()
+        self._moving = False
         return True
 
     def _retry_release(self) -> None:
@@ -194,7 +256,24 @@ class GraspPlannerNode(Node):
             self._rest_pose = self._robot.tcp_pose()
         except RobotError as exc:
             self._rest_pose = None
-            self.get_logger().error(f'cannot read the TCP pose after the pick: {exc}')
+            self.get_logger().error(f'cannot read the TCP pose after the move: {exc}')
+        self._moving = False
+
+    def _capture_pose(self, arrived_ns: int) -> tuple[np.ndarray | None, str]:
+        """
+        The TCP pose a cloud that arrived at ``arrived_ns`` (this machine's monotonic clock)
+        was captured at, as :meth:`_capture` judges it: ``(pose, '')``, or ``(None, why)``.
+        """
+        moving, pose, since = self._moving, self._rest_pose, self._rest_since_ns
+        if moving:
+            return None, 'the arm may be moving'
+        if pose is None:
+            return None, 'the TCP pose at rest is not known (robot not connected, or unread)'
+        latency_ns = round(self._clearer_config.capture_latency_s * 1e9)
+        if since is not None and arrived_ns < since + latency_ns:
+            return None, ('the cloud may have been taken before the arm came to rest '
+                          '(clear.capture_latency_s)')
+        return pose, ''
 
     def _capture(self) -> tuple[GraspSelection, np.ndarray] | None:
         """
@@ -219,6 +298,8 @@ class GraspPlannerNode(Node):
                 if latest is not None and self._rest_pose is not None and (
                         self._rest_since_ns is None
                         or latest[1] >= self._rest_since_ns + latency_ns):
+                    # The pick that follows moves the arm: clouds from now on are not at rest.
+                    self._moving = not self._setup.driver.dry_run
                     return latest[0], self._rest_pose
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -242,8 +323,9 @@ class GraspPlannerNode(Node):
             self.get_logger().warning(f'skipping cloud: {type(exc).__name__}: {exc}',
                                       throttle_duration_sec=LOG_PERIOD_S)
             return
+        arrived_ns = time.monotonic_ns()  # by arrival, see _capture
         with self._fresh:
-            self._latest = (selection, time.monotonic_ns())  # by arrival, see _capture
+            self._latest = (selection, arrived_ns)
             self._fresh.notify_all()
         target = selection.best
         if target is None:
@@ -253,6 +335,24 @@ class GraspPlannerNode(Node):
         self._pose.publish(PoseStamped(header=msg.header,
                                        pose=pose_msg(target.point, target.rotation)))
         self._marker.publish(grasp_marker(target, msg.header))
+        if msg.header.frame_id != self._frames.camera_frame:
+            self.get_logger().warning(
+                f'clusters arrive in {msg.header.frame_id!r}, not frames.camera_frame '
+                f'{self._frames.camera_frame!r}: the hand-eye maps the latter', once=True)
+        pose, why = self._capture_pose(arrived_ns)
+        if pose is None:
+            self.get_logger().debug(f'no grasp pose in the base frame: {why}',
+                                    throttle_duration_sec=LOG_PERIOD_S)
+            return
+        try:
+            base = grasp_in_base(pose, self._setup.hand_eye.T_tcp_cam, target.point,
+                                 target.rotation)
+            self._pose_base.publish(PoseStamped(
+                header=Header(stamp=msg.header.stamp, frame_id=self._frames.base_frame),
+                pose=pose_from_matrix(base)))
+        except ValueError as exc:  # a pose or rotation that is not rigid
+            self.get_logger().warning(f'no grasp pose in the base frame: {exc}',
+                                      throttle_duration_sec=LOG_PERIOD_S)
 
     def _after_attempt(self, attempt: Attempt) -> None:
         self._counts['picks' if attempt.ok else 'failures'] += 1
@@ -264,6 +364,7 @@ class GraspPlannerNode(Node):
             self._release_pending = True
         if not outcome.dry_run:
             self._arm_rested()
+        self._publish_plan(outcome)
         if outcome.ok:
             result = 'dry run, planned' if outcome.dry_run else 'picked'
         else:
@@ -271,6 +372,19 @@ class GraspPlannerNode(Node):
                 outcome.reason
         where = np.round(attempt.target_base, 3).tolist()
         self._publish_state('picking', f'cluster {attempt.cluster} at {where}: {result}')
+
+    def _publish_plan(self, outcome: PickOutcome) -> None:
+        """The planned pick in the base frame: its target pose and its waypoints' markers
+        (a plan refused before planning clears the last one's markers)."""
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._frames.base_frame)
+        plan = outcome.plan
+        if plan is None:
+            self._waypoints.publish(waypoint_markers([], header))
+            return
+        self._pose_base.publish(PoseStamped(header=header,
+                                            pose=pose_from_matrix(planned_grasp_in_base(plan))))
+        self._waypoints.publish(waypoint_markers(waypoint_transforms(plan), header,
+                                                 ok=outcome.ok))
 
     def _on_pick(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self._run_pick()
@@ -292,8 +406,10 @@ class GraspPlannerNode(Node):
         try:
             attempt = self._clearer.pick(*captured)
         except MoransacError as exc:
+            self._after_move()
             return False, f'pick failed: {exc}'
         if attempt is None:
+            self._moving = False  # nothing was sent
             return False, f'no target: {captured[0].reason or "only skipped objects"}'
         self._after_attempt(attempt)
         where = np.round(attempt.target_base, 3).tolist()
@@ -318,7 +434,12 @@ class GraspPlannerNode(Node):
         else:
             self._clearer.reset()
             self._publish_state('clearing', 'started')
-            report = self._clearer.clear(self._capture, self._after_attempt)
+            try:
+                report = self._clearer.clear(self._capture, self._after_attempt)
+            except BaseException:
+                self._after_move()
+                raise
+            self._moving = False  # every pick rested the arm; a last one found no target
             response.success = report.stopped.startswith('no target left') or (
                 report.stopped.startswith('dry run: the first pick was planned'))
             response.message = report.summary()
@@ -340,12 +461,22 @@ class GraspPlannerNode(Node):
                     self._setup.pick.max_capture_drift_m:
                 return True
             self._publish_state('picking', 'moving to the observe pose before the capture')
+            self._moving = True
             self._controller.observe()
         except RobotError as exc:
             self.get_logger().error(f'cannot reach the observe pose: {exc}')
+            if self._moving:
+                self._arm_rested()  # wherever it stopped
             return False
         self._arm_rested()
         return True
+
+    def _after_move(self) -> None:
+        """After an operation that may have moved the arm: read where it rests now."""
+        if self._setup.driver.dry_run:
+            self._moving = False
+        else:
+            self._arm_rested()
 
     def _on_observe(self, request: Trigger.Request,
                     response: Trigger.Response) -> Trigger.Response:
@@ -397,16 +528,102 @@ class GraspPlannerNode(Node):
         self._state.publish(String(data=json.dumps({'state': state, 'detail': detail,
                                                     **self._counts})))
 
-    def close(self) -> None:
-        """Stop the arm and release suction (never in dry run), then disconnect."""
+    # -- TF --------------------------------------------------------------------------
+
+    def _start_tf(self, motion: MutuallyExclusiveCallbackGroup) -> None:
+        """
+        ``/tf_static`` once (TCP to camera) and a ``/tf`` timer (base to TCP) in the motion
+        group: a TCP read there never waits for a move (a backend serialises its calls, and
+        ProcessRobot holds its lock for a whole move) and ``~/stop`` keeps its thread.
+        """
+        if not self._frames.publish_tf:
+            return
+        message, why = tf_message_type()
+        if message is None:
+            self.get_logger().info(f'TF not published (frames.publish_tf is true): {why}')
+            return
+        self._tf_message = message
+        self._tf = self.create_publisher(message, TF_TOPIC, tf_qos())
+        self._tf_static = self.create_publisher(message, STATIC_TF_TOPIC, static_tf_qos())
+        static = transform_msg(camera_transform(self._frames, self._setup.hand_eye),
+                               self.get_clock().now().to_msg())
+        self._tf_static.publish(message(transforms=[static]))
+        self.create_timer(self._frames.tf_period_s, self._publish_tcp_tf,
+                          callback_group=motion)
+
+    def _publish_tcp_tf(self) -> None:
+        """Base to TCP from the TCP pose, while connected; a failed read is logged (throttled)."""
+        if self._tf is None or not self._robot.is_connected:
+            return
         try:
-            if self._robot.is_connected and not self._setup.driver.dry_run:
+            pose = self._robot.tcp_pose()
+            transform = transform_msg(tcp_transform(self._frames, pose),
+                                      self.get_clock().now().to_msg())
+        except (RobotError, ValueError) as exc:
+            self.get_logger().warning(f'TF: cannot read the TCP pose: {exc}',
+                                      throttle_duration_sec=LOG_PERIOD_S)
+            return
+        self._tf.publish(self._tf_message(transforms=[transform]))
+
+    # -- shutdown ----------------------------------------------------------------------
+
+    def close(self) -> None:
+        """
+        Stop the arm, apply the held-object rule to suction (see the module docstring; never
+        in dry run), then disconnect.
+        """
+        try:
+            if self._setup.driver.dry_run:
+                pass
+            elif self._robot.is_connected:
                 self._robot.stop()
-                self._robot.suction(False)
+                self._suction_on_shutdown()
+            elif self._release_pending:
+                self.get_logger().error(
+                    'on shutdown: suction may still be on: an aborted pick could not switch it '
+                    'off and the robot is not connected; switch the output off on the pendant '
+                    f'({self._setup.driver.suction_output} digital output '
+                    f'{self._setup.driver.suction_output_index}) once the arm is over a safe '
+                    'spot')
         except RobotError as exc:
             self.get_logger().error(f'on shutdown: {exc}')
         finally:
             self._robot.close()
+
+    def _suction_on_shutdown(self) -> None:
+        """
+        The held-object rule: suction off when nothing is held (no seal) or the TCP is at the
+        place pose; else left on, with an error saying how to release it.
+        """
+        notes = []
+        try:
+            sealed: bool | None = self._robot.vacuum_ok()
+        except RobotError as exc:
+            sealed = None
+            notes.append(f'vacuum unreadable: {exc}')
+        distance: float | None = None
+        if sealed is not False:
+            place = np.asarray(self._setup.pick.place_pose, dtype=float)
+            try:
+                distance = float(np.linalg.norm(self._robot.tcp_pose()[:3] - place[:3]))
+            except RobotError as exc:
+                notes.append(f'TCP pose unreadable: {exc}')
+        limit = self._setup.pick.max_capture_drift_m
+        if sealed is False or (distance is not None and distance <= limit):
+            self._robot.suction(False)
+            why = 'no seal, nothing held' if sealed is False else 'at the place pose'
+            self.get_logger().info(f'on shutdown: suction off ({why})')
+            return
+        where = f'{distance:.3f} m from the place pose' if distance is not None else \
+            'TCP pose unknown'
+        held = 'an object is held' if sealed else 'an object may be held (seal unknown)'
+        extra = ''.join(f'; {note}' for note in notes)
+        self.get_logger().error(
+            f'on shutdown: {held} with suction ON ({where}{extra}): '
+            'suction is left on (dropping it here would land it on the clutter). Release it '
+            'with ~/release before shutting down, or on the pendant once the arm is over a '
+            f'safe spot ({self._setup.driver.suction_output} digital output '
+            f'{self._setup.driver.suction_output_index})')
 
 
 def main(argv: list[str] | None = None) -> int:

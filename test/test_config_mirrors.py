@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -76,3 +77,11 @@ def test_segmenter_yaml_mirrors_core_dataclasses() -> None:
 def test_grasp_planner_yaml_mirrors_target_config() -> None:
     params = _node_params('grasp_planner')
     assert params['target.min_cluster_points'] == GraspConfig().min_cluster_points
+
+
+def test_grasp_planner_yaml_mirrors_frames_config() -> None:
+    from moransac_core.robot.frames import FramesConfig
+
+    params = _node_params('grasp_planner')
+    frames = {k.removeprefix('frames.'): v for k, v in params.items() if k.startswith('frames.')}
+    assert frames == asdict(FramesConfig())
