@@ -131,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_grasp_bench_arguments(sub.add_parser(
         'grasp-bench', help='simulated suction grasp benchmark (Tables II and III of the paper)'))
 
+    from moransac_core.calibration.command import add_arguments as add_calibrate_arguments
+
+    add_calibrate_arguments(sub.add_parser(
+        'calibrate', help='hand-eye calibration of the wrist camera with a ChArUco board '
+        '(docs/HAND_EYE.md)'))
+
     demo = sub.add_parser('demo', help='segment the bundled real lab frames, write overlays')
     demo.add_argument('--frames', type=Path, default=None, help='frame folder (default: lab)')
     demo.add_argument('--method', choices=METHODS, default=None,
@@ -169,13 +175,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``moransac`` command line; returns the exit status."""
     args = build_parser().parse_args(argv)
     from moransac_core import commands
+    from moransac_core.calibration import command as calibrate
     from moransac_core.grasp_bench import command as grasp_bench
 
     handler = {
         'synth': commands.synth, 'segment': commands.segment,
         'eval': commands.evaluate, 'demo': commands.demo, 'train': commands.train_model,
         'bench': commands.bench, 'grasp': commands.grasp,
-        'grasp-bench': grasp_bench.run,
+        'grasp-bench': grasp_bench.run, 'calibrate': calibrate.run,
     }[args.command]
     try:
         return handler(args)
