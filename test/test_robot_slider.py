@@ -59,7 +59,9 @@ def test_a_pick_completes_at_every_slider_setting(emulator: EmulatorProcess,
     try:
         assert outcome.ok, outcome.reason
         assert not emulator.get('suction_on') and not emulator.get('moving')
-        assert not _stopl_sent(emulator)
+        # One stopL: the seal stopped the approach (pick.contact: vacuum); no move overran.
+        stops = [name for name, _, _ in emulator.get('commands') if name == 'stopl']
+        assert stops == ['stopl'], emulator.get('commands')
         if slider < 1.0:  # the moves really ran slower: the slider was applied
             assert elapsed > 2.0 / slider * 0.25, elapsed
     finally:

@@ -31,6 +31,17 @@ def main(argv: list[str] | None = None) -> int:
                         help='fault: the seal is lost this many seconds after it was made')
     parser.add_argument('--e-series', action='store_true',
                         help='report controller version 5.11 (ur_rtde then runs at 500 Hz)')
+    parser.add_argument('--tcp-offset', type=float, nargs=6, default=None,
+                        metavar=('X', 'Y', 'Z', 'RX', 'RY', 'RZ'),
+                        help="the TCP offset at start (default: config/robot.yaml's "
+                        'robot.tcp_offset; 0 0 0 0 0 0 is the flange)')
+    parser.add_argument('--payload', type=float, default=None,
+                        help="payload at start, kg (default: config/robot.yaml's)")
+    parser.add_argument('--safeguard-reset', choices=('automatic', 'manual'),
+                        default='automatic',
+                        help='after a safeguard stop: resume at once, or wait for play')
+    parser.add_argument('--watchdog-emulator-clock', action='store_true',
+                        help='count the RTDE watchdog in emulator seconds, not wall seconds')
     parser.add_argument('-v', '--verbose', action='store_true')
     parser.add_argument('--serve-stdio', metavar='CONFIG_JSON', default=None,
                         help=argparse.SUPPRESS)  # EmulatorProcess's child mode
@@ -45,7 +56,14 @@ def main(argv: list[str] | None = None) -> int:
         return serve_stdio(config_from_json(args.serve_stdio))
     vacuum = VacuumModel(contact_z_m=args.contact_z, never=args.vacuum_never,
                          lost_after_s=args.vacuum_lost_after)
-    config = EmulatorConfig(host=args.host, time_scale=args.time_scale, vacuum=vacuum)
+    config = EmulatorConfig(host=args.host, time_scale=args.time_scale, vacuum=vacuum,
+                            safeguard_reset=args.safeguard_reset,
+                            watchdog_clock='emulator' if args.watchdog_emulator_clock
+                            else 'wall')
+    if args.payload is not None:
+        config.payload_kg = args.payload
+    if args.tcp_offset is not None:
+        config.tcp_offset = tuple(args.tcp_offset)
     if args.e_series:
         config.controller_version = (5, 11, 1, 108318)
         config.polyscope_version = 'URSoftware 5.11.1.108318 (Dec 06 2021)'

@@ -11,19 +11,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ['ControllerState', 'LinearMove', 'VacuumModel', 'trapezoid_duration_s']
+from moransac_core.robot.emulator.motion import BrakingMove, SpeedMove, brake
+from moransac_core.robot.emulator.safety import (
+    RobotMode,
+    RuntimeState,
+    SafetyBit,
+    SafetyMode,
+    SafetyStops,
+)
 
-#: safety_status_bits of the RTDE guide.
-SAFETY_NORMAL_BIT = 0
-SAFETY_PROTECTIVE_STOP_BIT = 2
+__all__ = ['ControllerState', 'LinearMove', 'Motion', 'VacuumModel', 'trapezoid_duration_s']
+
+#: safety_status_bits of the RTDE guide (the full table: :class:`~.safety.SafetyBit`).
+SAFETY_NORMAL_BIT = SafetyBit.NORMAL
+SAFETY_PROTECTIVE_STOP_BIT = SafetyBit.PROTECTIVE_STOPPED
 #: robot_status_bits: power on, program running.
 STATUS_POWER_ON_BIT = 0
 STATUS_PROGRAM_RUNNING_BIT = 1
-ROBOT_MODE_RUNNING = 7
-SAFETY_MODE_NORMAL = 1
-SAFETY_MODE_PROTECTIVE_STOP = 3
-RUNTIME_STOPPED = 1
-RUNTIME_PLAYING = 2
+ROBOT_MODE_RUNNING = RobotMode.RUNNING
+SAFETY_MODE_NORMAL = SafetyMode.NORMAL
+SAFETY_MODE_PROTECTIVE_STOP = SafetyMode.PROTECTIVE_STOP
+RUNTIME_STOPPED = RuntimeState.STOPPED
+RUNTIME_PLAYING = RuntimeState.PLAYING
 #: actual_digital_output_bits / actual_digital_input_bits: 0-7 standard, 8-15
 #: configurable, 16-17 tool.
 TOOL_BIT_OFFSET = 16
@@ -56,6 +65,16 @@ def _trapezoid_distance(t: float, distance_m: float, speed_m_s: float,
         return 0.5 * peak * ramp + peak * (t - ramp)
     left = total - t
     return distance_m - 0.5 * accel_m_s2 * left * left
+
+
+def _trapezoid_speed(t: float, distance_m: float, speed_m_s: float,
+                     accel_m_s2: float) -> float:
+    """Path speed at time ``t`` of the profile :func:`trapezoid_duration_s` times."""
+    total = trapezoid_duration_s(distance_m, speed_m_s, accel_m_s2)
+    if t <= 0.0 or t >= total:
+        return 0.0
+    peak = speed_m_s if distance_m >= speed_m_s**2 / accel_m_s2 else accel_m_s2 * total / 2.0
+    return min(peak, accel_m_s2 * t, accel_m_s2 * (total - t))
 
 
 @dataclass
@@ -119,6 +138,24 @@ class LinearMove:
         return _trapezoid_distance(elapsed, distance, max(self.speed_m_s, 1e-6),
                                    max(self.accel_m_s2, 1e-6)) / distance
 
+    def speed(self, t: float) -> float:
+        """The TCP's path speed at emulator time ``t`` (m/s of emulator time, the slider's
+        scaling included)."""
+        distance = self.distance_m
+        if distance <= 0:
+            return 0.0
+        return self.scale * _trapezoid_speed(self.elapsed(t), distance,
+                                             max(self.speed_m_s, 1e-6),
+                                             max(self.accel_m_s2, 1e-6))
+
+    @property
+    def direction(self) -> list[float]:
+        """How the pose changes per metre of path (the rotation too)."""
+        distance = self.distance_m
+        if distance <= 0:
+            return [0.0] * 6
+        return [(b - a) / distance for a, b in zip(self.start, self.target, strict=True)]
+
     def pose(self, t: float) -> list[float]:
         """The TCP pose at emulator time ``t``."""
         s = self.fraction(t)
@@ -127,6 +164,10 @@ class LinearMove:
     def done(self, t: float) -> bool:
         """True once the TCP is at the target."""
         return self.elapsed(t) >= self.duration_s
+
+
+#: Anything the arm can be doing: a ``movel``, a stop braking along the path, a ``speedl``.
+Motion = LinearMove | BrakingMove | SpeedMove
 
 
 @dataclass
@@ -168,11 +209,15 @@ class ControllerState:
 
     pose: list[float] = field(default_factory=lambda: [0.4, 0.0, 0.35, math.pi, 0.0, 0.0])
     q: list[float] = field(default_factory=lambda: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
-    move: LinearMove | None = None
-    safety_status_bits: int = 1 << SAFETY_NORMAL_BIT
-    safety_mode: int = SAFETY_MODE_NORMAL
-    robot_mode: int = ROBOT_MODE_RUNNING
+    move: Motion | None = None
+    safety: SafetyStops = field(default_factory=SafetyStops)
     program_running: bool = False
+    #: The program is paused (a safeguard stop): RTDE reports PAUSED, the script waits.
+    paused: bool = False
+    tcp_offset: list[float] = field(default_factory=lambda: [0.0] * 6)
+    payload_kg: float = 0.0
+    payload_cog: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    payload_inertia: list[float] = field(default_factory=lambda: [0.0] * 6)
     digital_output_bits: int = 0
     digital_input_bits: int = 0
     analog_inputs: list[float] = field(default_factory=lambda: [0.0, 0.0])
@@ -188,20 +233,37 @@ class ControllerState:
     contact_since: float | None = None
 
     @property
+    def safety_status_bits(self) -> int:
+        """``safety_status_bits`` of the stops in force."""
+        return self.safety.status_bits
+
+    @property
+    def safety_mode(self) -> int:
+        """``safety_mode`` of the stops in force."""
+        return self.safety.mode
+
+    @property
+    def robot_mode(self) -> int:
+        """``robot_mode``: RUNNING, or POWER_OFF / IDLE after an emergency stop."""
+        return self.safety.robot_mode
+
+    @property
     def protective_stopped(self) -> bool:
         """True while the protective stop bit is set."""
         return bool(self.safety_status_bits >> SAFETY_PROTECTIVE_STOP_BIT & 1)
 
     @property
     def robot_status_bits(self) -> int:
-        """Power on, and program running while the control script runs."""
-        return (1 << STATUS_POWER_ON_BIT) | (int(self.program_running)
-                                             << STATUS_PROGRAM_RUNNING_BIT)
+        """Power on while the arm is powered, program running while the script plays."""
+        return ((int(self.safety.powered) << STATUS_POWER_ON_BIT)
+                | (int(self.runtime_state == RUNTIME_PLAYING) << STATUS_PROGRAM_RUNNING_BIT))
 
     @property
     def runtime_state(self) -> int:
-        """PLAYING while the control script runs, else STOPPED."""
-        return RUNTIME_PLAYING if self.program_running else RUNTIME_STOPPED
+        """PLAYING while the control script runs, PAUSED while it is paused, else STOPPED."""
+        if not self.program_running:
+            return RUNTIME_STOPPED
+        return RuntimeState.PAUSED if self.paused else RUNTIME_PLAYING
 
     def output_bit(self, bit: int) -> bool:
         """One bit of ``actual_digital_output_bits``."""
@@ -222,7 +284,7 @@ class ControllerState:
     def advance(self, t: float, vacuum: VacuumModel) -> None:
         """Move the TCP along the current move and update the vacuum sensor, at time ``t``."""
         if self.move is not None:
-            if self.move.scale != self.speed_slider:
+            if isinstance(self.move, LinearMove) and self.move.scale != self.speed_slider:
                 self.move.rescale(t, self.speed_slider)
             self.pose = self.move.pose(t)
             if self.move.done(t):
@@ -250,3 +312,17 @@ class ControllerState:
         if self.move is not None:
             self.pose = self.move.pose(t)
             self.move = None
+
+    def decelerate(self, t: float, decel_m_s2: float) -> None:
+        """
+        Stop the current move by braking along its path at ``decel_m_s2`` from the speed it
+        has now (``stopl``; a safety stop): the TCP comes to rest ``v**2 / (2 a)`` further on.
+        A stop already braking harder is kept.
+        """
+        move = self.move
+        if move is None:
+            return
+        if isinstance(move, BrakingMove) and move.decel >= decel_m_s2:
+            return
+        self.pose = move.pose(t)
+        self.move = brake(move, t, decel_m_s2)

@@ -32,13 +32,17 @@ __all__ = ['EmulatorProcess', 'port_lock', 'serve_stdio']
 #: Names the parent may read with :meth:`EmulatorProcess.get` (attributes or properties).
 _READABLE = frozenset({
     'tcp_pose', 'moving', 'suction_on', 'vacuum', 'program_running', 'commands', 'scripts',
-    'dashboard_log', 'rtde_log', 'releases',
+    'dashboard_log', 'rtde_log', 'releases', 'runtime_state', 'safety_status_bits',
+    'safety_mode', 'robot_mode', 'tcp_force', 'tcp_offset', 'payload', 'watchdog_hz',
+    'contact_surface_z_m',
 })
 #: Methods the parent may call with :meth:`EmulatorProcess.call`.
 _CALLABLE = frozenset({
     'drop_connection', 'stop_answering', 'resume', 'set_protective_stop', 'output_bit',
     'connections', 'reset', 'fault_on_move', 'set_vacuum', 'now', 'set_pose',
-    'set_speed_slider', 'set_registers_in_use',
+    'set_speed_slider', 'set_registers_in_use', 'set_safeguard_stop', 'safeguard_reset',
+    'set_emergency_stop', 'power_on', 'brake_release', 'set_safety_bits', 'stall_after_probe',
+    'freeze_inputs',
 })
 
 
@@ -77,7 +81,8 @@ def config_from_json(text: str) -> EmulatorConfig:
     """Inverse of :func:`config_to_json`."""
     values = json.loads(text)
     values['vacuum'] = VacuumModel(**values['vacuum'])
-    for name in ('script_ports', 'controller_version', 'start_pose'):
+    for name in ('script_ports', 'controller_version', 'start_pose', 'tcp_offset',
+                 'payload_cog_m'):
         values[name] = tuple(values[name])
     return EmulatorConfig(**values)
 

@@ -73,7 +73,7 @@ _VECTOR6D_OUTPUTS = (
     'actual_qd', 'actual_current', 'actual_current_window', 'joint_control_output',
     'actual_TCP_pose', 'actual_TCP_speed', 'actual_TCP_force', 'target_TCP_pose',
     'target_TCP_speed', 'joint_temperatures', 'actual_joint_voltage', 'payload_inertia',
-    'ft_raw_wrench', 'actual_current_as_torque',
+    'ft_raw_wrench', 'actual_current_as_torque', 'tcp_offset',
 )
 _DOUBLE_OUTPUTS = (
     'timestamp', 'actual_execution_time', 'speed_scaling', 'target_speed_fraction',

@@ -8,7 +8,10 @@ ur_rtde's control script (the register handshake: ``output_int_register_0`` 1 re
 ``input_int_register_0`` the command; the pose, speed and acceleration in the input double
 registers) with ``movel`` and ``stopl`` moving the TCP linearly in the emulator's clock, and
 injects faults: :meth:`UrEmulator.drop_connection`, :meth:`UrEmulator.stop_answering`,
-:meth:`UrEmulator.set_protective_stop`, and the vacuum faults of :class:`VacuumModel`.
+:meth:`UrEmulator.set_protective_stop`, and the vacuum faults of :class:`VacuumModel`. The
+safeguard and emergency stops, a stall after the port probe and frozen inputs are in
+:mod:`~moransac_core.robot.emulator.faults`; the TCP offset, payload, watchdog and contact
+commands in :mod:`~moransac_core.robot.emulator.cell`.
 
 Every socket is served by a daemon thread; nothing runs until :meth:`UrEmulator.start` (or
 ``with UrEmulator() as emulator:``), and :meth:`UrEmulator.stop` closes everything.
@@ -28,16 +31,20 @@ from dataclasses import dataclass, field
 from types import TracebackType
 
 from moransac_core.robot.emulator import protocol as rtde
+from moransac_core.robot.emulator.cell import CellMixin
+from moransac_core.robot.emulator.faults import FaultsMixin
 from moransac_core.robot.emulator.model import (
     CONFIGURABLE_BIT_OFFSET,
-    SAFETY_MODE_NORMAL,
-    SAFETY_MODE_PROTECTIVE_STOP,
-    SAFETY_NORMAL_BIT,
-    SAFETY_PROTECTIVE_STOP_BIT,
     TOOL_BIT_OFFSET,
     ControllerState,
     LinearMove,
     VacuumModel,
+)
+from moransac_core.robot.emulator.safety import (
+    ROBOT_MODE_NAMES,
+    SAFETY_MODE_NAMES,
+    RobotMode,
+    RuntimeState,
 )
 
 __all__ = ['EmulatorConfig', 'EmulatorPortError', 'UrEmulator']
@@ -46,8 +53,9 @@ log = logging.getLogger(__name__)
 
 #: ur_rtde control script commands (``input_int_register_0``) the model runs.
 CMD_NONE, CMD_MOVEL, CMD_STOPL, CMD_STOP_SCRIPT = 0, 3, 33, 255
-#: Commands the script processes and at once signals ready (servo, speed, force modes).
-_STREAMING_CMDS = frozenset({6, 9, 10, 11, 24})
+#: Commands the script processes and at once signals ready (servo, speed, force modes,
+#: tool contact and the other real-time queries; the list of ur_rtde 1.6.5's main loop).
+_STREAMING_CMDS = frozenset({6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71})
 #: ``output_int_register_0`` values of the handshake.
 READY, DONE = 1, 2
 
@@ -73,8 +81,27 @@ class EmulatorConfig:
     max_stream_hz : cap on each client's data package rate (its recipe frequency is honoured
         below this).
     time_scale : emulator seconds per wall second (moves run this many times faster).
-    start_pose : (6,) the TCP pose at start.
+    start_pose : (6,) the TCP pose at start (with ``tcp_offset``).
     vacuum : the suction cup's vacuum sensor.
+    tcp_offset : (6,) flange to TCP at start (``setTcp`` changes it); zeros: the flange.
+        The default is the cell config/robot.yaml ships (``RobotConfig.tcp_offset``), so
+        that the robot layer's check at connect passes.
+    payload_kg, payload_cog_m : the payload at start (``setPayload`` changes it); by
+        default ``RobotConfig``'s.
+    safety_stop_decel_m_s2 : how hard the arm brakes along its path in a safeguard stop, an
+        emergency stop and the watchdog's stop (a real arm's rate follows from the safety
+        configuration's stopping time; 3 m/s^2 is what ur_rtde's script brakes contact with).
+    safeguard_reset : ``'automatic'`` (no reset input: the program resumes when the
+        safeguard closes) or ``'manual'`` (it waits for ``safeguard_reset()`` / ``play``).
+    contact_surface_z_m : base height of the surface contact and force are modelled
+        against; None: ``vacuum.contact_z_m`` (the object's top).
+    contact_stiffness_n_m : the surface's spring: ``actual_TCP_force`` z is this times the
+        TCP's depth below it.
+    protective_stop_force_n : when set, a contact force above it protective-stops the arm.
+    watchdog_clock : ``'wall'`` (the default: ``setWatchdog(f)`` starves ``1 / f`` wall
+        seconds after the last kick, the clock the client kicks by, whatever the time scale)
+        or ``'emulator'`` (emulator seconds, so at ``time_scale`` k a client must kick k
+        times as often).
 
     """
 
@@ -89,6 +116,15 @@ class EmulatorConfig:
     time_scale: float = 1.0
     start_pose: tuple[float, ...] = (0.4, 0.0, 0.35, 3.141592653589793, 0.0, 0.0)
     vacuum: VacuumModel = field(default_factory=VacuumModel)
+    tcp_offset: tuple[float, ...] = (0.0, 0.0, 0.15, 0.0, 0.0, 0.0)
+    payload_kg: float = 0.5
+    payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.05)
+    safety_stop_decel_m_s2: float = 3.0
+    safeguard_reset: str = 'automatic'
+    contact_surface_z_m: float | None = None
+    contact_stiffness_n_m: float = 2000.0
+    protective_stop_force_n: float | None = None
+    watchdog_clock: str = 'wall'
 
 
 class _Client:
@@ -104,6 +140,8 @@ class _Client:
         self.inputs: dict[int, rtde.Recipe] = {}
         self.started = False
         self.protocol_version = 0
+        #: A stalled connection: None, ``'version'`` (only 'V' answered) or ``'silent'``.
+        self.stall: str | None = None
 
     def send(self, data: bytes) -> bool:
         """Send all of ``data``; False (and closed) when the peer is gone."""
@@ -126,7 +164,7 @@ class _Client:
         self.conn.close()
 
 
-class UrEmulator:
+class UrEmulator(CellMixin, FaultsMixin):
     """
     A UR controller on loopback for ur_rtde: RTDE, dashboard and script servers, a control
     script model, a kinematic arm, a vacuum sensor and fault injection.
@@ -145,7 +183,7 @@ class UrEmulator:
 
     def __init__(self, config: EmulatorConfig | None = None) -> None:
         self.config = config if config is not None else EmulatorConfig()
-        self.state = ControllerState(pose=list(self.config.start_pose))
+        self.state = self._fresh_state()
         #: Held while reading or changing :attr:`state`.
         self.lock = threading.RLock()
         #: Every command the control script model ran: ``(name, args, emulator time)``.
@@ -173,6 +211,16 @@ class UrEmulator:
         self._move_count = 0
         self._t_wall0 = time.monotonic()
         self._t_offset = 0.0
+        #: Steps of the script that wait for the arm to be at rest (a stop, then a move).
+        self._after_rest: list[Callable[[float], None]] = []
+        self._init_faults()
+        self._init_cell()
+
+    def _fresh_state(self) -> ControllerState:
+        cfg = self.config
+        return ControllerState(pose=list(cfg.start_pose), tcp_offset=list(cfg.tcp_offset),
+                               payload_kg=float(cfg.payload_kg),
+                               payload_cog=list(cfg.payload_cog_m))
 
     # -- life cycle ----------------------------------------------------------------------
 
@@ -274,9 +322,33 @@ class UrEmulator:
 
     @property
     def program_running(self) -> bool:
-        """The control script runs."""
+        """The control script runs (also while it is paused)."""
         with self.lock:
             return self.state.program_running
+
+    @property
+    def runtime_state(self) -> int:
+        """``runtime_state``: 1 stopped, 2 playing, 4 paused."""
+        with self.lock:
+            return self.state.runtime_state
+
+    @property
+    def safety_status_bits(self) -> int:
+        """``safety_status_bits`` now."""
+        with self.lock:
+            return self.state.safety_status_bits
+
+    @property
+    def safety_mode(self) -> int:
+        """``safety_mode`` now."""
+        with self.lock:
+            return self.state.safety_mode
+
+    @property
+    def robot_mode(self) -> int:
+        """``robot_mode`` now (7 running, 5 idle, 3 power off)."""
+        with self.lock:
+            return self.state.robot_mode
 
     def connections(self, kind: str | None = None) -> int:
         """Open connections (of ``kind``: ``'rtde'``, ``'dashboard'``, ``'script'``)."""
@@ -323,13 +395,10 @@ class UrEmulator:
         with self.lock:
             state = self.state
             if on:
-                state.freeze(self.now())
-                state.program_running = False
-                state.safety_status_bits = 1 << SAFETY_PROTECTIVE_STOP_BIT
-                state.safety_mode = SAFETY_MODE_PROTECTIVE_STOP
+                state.safety.protective = True
+                self._stop_program(self.now(), None, 'protective_stop')
             else:
-                state.safety_status_bits = 1 << SAFETY_NORMAL_BIT
-                state.safety_mode = SAFETY_MODE_NORMAL
+                state.safety.protective = False
         log.warning('UR emulator: protective stop %s', 'set' if on else 'cleared')
 
     def on_move(self, number: int, fraction: float, action: Callable[[], None]) -> None:
@@ -342,11 +411,15 @@ class UrEmulator:
 
     def fault_on_move(self, number: int, fraction: float, fault: str) -> None:
         """
-        Inject ``fault`` (``'drop'``, ``'silent'`` or ``'protective_stop'``) when move
+        Inject ``fault`` (``'drop'``, ``'silent'``, ``'protective_stop'``,
+        ``'safeguard_stop'``, ``'emergency_stop'`` or ``'freeze_inputs'``) when move
         ``number`` (1-based, counted from now on) has covered ``fraction`` of its path.
         """
         actions = {'drop': self.drop_connection, 'silent': self.stop_answering,
-                   'protective_stop': self.set_protective_stop}
+                   'protective_stop': self.set_protective_stop,
+                   'safeguard_stop': self.set_safeguard_stop,
+                   'emergency_stop': self.set_emergency_stop,
+                   'freeze_inputs': self.freeze_inputs}
         if fault not in actions:
             raise ValueError(f'fault must be one of {", ".join(actions)}, got {fault!r}')
         self.on_move(number, fraction, actions[fault])
@@ -389,8 +462,11 @@ class UrEmulator:
             self._registers_in_use = False
             self._move_hooks.clear()
             self.config.vacuum.never, self.config.vacuum.lost_after_s = False, None
-            self.state = ControllerState(pose=list(self.config.start_pose))
+            self.state = self._fresh_state()
             self._executing_cmd = self._pending_done = False
+            self._after_rest.clear()
+            self._reset_faults()
+            self._init_cell()
             self.commands.clear()
             self.scripts.clear()
             self.dashboard_log.clear()
@@ -413,6 +489,8 @@ class UrEmulator:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn.settimeout(0.1)
             client = _Client(kind, conn, peer)
+            if kind == 'rtde':
+                client.stall = self._stalls_new_connection()
             self._clients = [c for c in self._clients if not c.closed] + [client]
             serve = {'rtde': self._serve_rtde, 'dashboard': self._serve_dashboard,
                      'script': self._serve_script}[kind]
@@ -454,6 +532,9 @@ class UrEmulator:
                 for kind, payload in reader.feed(data):
                     self.rtde_log.append((client.peer[1], chr(kind) if 32 <= kind < 127
                                           else f'\\x{kind:02x}', len(payload)))
+                    if client.stall == 'silent' or (
+                            client.stall == 'version' and kind != rtde.REQUEST_PROTOCOL_VERSION):
+                        continue  # stalled after the probe: accepted, never answered
                     self._rtde_package(client, kind, payload)
             except rtde.ProtocolError as error:
                 log.warning('UR emulator: RTDE client %s sent a bad package (%s); closing it',
@@ -521,7 +602,10 @@ class UrEmulator:
             return
         values = rtde.unpack_values(recipe.types, payload[1:])
         with self.lock:
+            if self._inputs_frozen:
+                return  # freeze_inputs: received, never applied
             fields = dict(zip(recipe.names, values, strict=True))
+            self._kick(fields)
             self._apply_inputs(fields)
 
     def _apply_inputs(self, fields: dict[str, object]) -> None:
@@ -556,6 +640,9 @@ class UrEmulator:
 
     def _output_value(self, name: str, kind: str) -> object:
         state = self.state
+        cell = self._cell_output(name)
+        if cell is not None:
+            return cell
         if name.startswith('output_int_register_'):
             return state.output_int[int(name.rsplit('_', 1)[1])]
         if name.startswith('output_double_register_'):
@@ -634,18 +721,30 @@ class UrEmulator:
             if lowered == 'polyscopeversion':
                 return self.config.polyscope_version
             if lowered == 'robotmode':
-                return 'Robotmode: RUNNING'
+                return f'Robotmode: {ROBOT_MODE_NAMES.get(state.robot_mode, "RUNNING")}'
             if lowered in ('safetystatus', 'safetymode'):
-                name = 'PROTECTIVE_STOP' if state.protective_stopped else 'NORMAL'
+                name = SAFETY_MODE_NAMES.get(state.safety_mode, 'NORMAL')
                 return f'{command[:6].capitalize()}{command[6:].lower()}: {name}'
             if lowered == 'programstate':
-                return ('PLAYING rtde_control' if state.program_running
-                        else 'STOPPED <unnamed>')
+                runtime = state.runtime_state
+                if runtime == RuntimeState.PLAYING:
+                    return 'PLAYING rtde_control'
+                if runtime == RuntimeState.PAUSED:
+                    return 'PAUSED rtde_control'
+                return 'STOPPED <unnamed>'
+            if lowered == 'play':
+                resumed = state.paused and self._resume(self.now())
+                return 'Starting program' if resumed else 'Failed to execute: Play'
             if lowered == 'is in remote control':
                 return 'true'
+            if lowered == 'get serial number':  # ur_rtde asks a PolyScope 5.6 and later
+                return '20205500001'
             if lowered == 'stop':
                 state.freeze(self.now())
-                state.program_running = False
+                state.program_running = state.paused = False
+                self._pending_done = False
+                self._after_rest.clear()
+                self._program_stopped()
                 return 'Stopped'
             if lowered == 'pause':
                 state.freeze(self.now())
@@ -657,8 +756,10 @@ class UrEmulator:
             if lowered == 'close safety popup':
                 return 'closing safety popup'
             if lowered == 'power on':
+                self.power_on()
                 return 'Powering on'
             if lowered == 'brake release':
+                self.brake_release()
                 return 'Brake releasing'
             if lowered == 'quit':
                 return 'Disconnected'
@@ -687,9 +788,12 @@ class UrEmulator:
                          script)
                 state.program_running = False
                 return
-            if state.protective_stopped:
-                log.warning('UR emulator: the control script cannot start in a protective '
-                            'stop')
+            blocked = (state.protective_stopped or state.safety.emergency is not None
+                       or state.robot_mode != RobotMode.RUNNING
+                       or (state.safety.bits_override is not None and state.safety.holds_arm))
+            if blocked:
+                log.warning('UR emulator: the control script cannot start (safety mode %d, '
+                            'robot mode %d)', state.safety_mode, state.robot_mode)
                 state.program_running = False
                 return
             offsets = re.findall(r'reg_offset_(int|float)\s*=\s*(\d+)', script)
@@ -698,8 +802,11 @@ class UrEmulator:
             self._double_offset = values.get('float', 0)
             self._executing_cmd = False
             self._pending_done = False
+            self._after_rest.clear()
+            self._program_stopped()  # the old program's watchdog and contact watch end
             state.output_int[self._int_offset] = READY
             state.program_running = True
+            state.paused = state.safety.safeguard  # starts paused behind an open safeguard
         log.info('UR emulator: control script running (register offset %d)', self._int_offset)
 
     # control script model and streaming
@@ -713,6 +820,8 @@ class UrEmulator:
                 t = self.now()
                 self._script_step(t)
                 self.state.advance(t, self.config.vacuum)
+                self._cell_step(t)
+                self._safety_step(t)
                 self._run_move_hooks(t)
                 packages = []
                 if not self._silent:
@@ -732,11 +841,15 @@ class UrEmulator:
     def _script_step(self, t: float) -> None:
         """One pass of the control script's main loop (ur_rtde's ``rtde_control.script``)."""
         state = self.state
-        if not state.program_running:
+        if not state.program_running or state.paused:
             return
         ready = self._int_offset
-        if self._pending_done and state.move is None:
-            self._signal_done()  # the blocking movel returned
+        while state.move is None and self._after_rest:
+            self._after_rest.pop(0)(t)  # the next step of a stop, then a move
+        if self._pending_done and state.move is None and not self._after_rest:
+            self._signal_done()  # the blocking movel (or stopl, or contact move) returned
+        if self._internal_busy:
+            return  # the main loop runs the script's internal contact command
         cmd = state.input_int[self._int_offset]
         if cmd in _STREAMING_CMDS:
             self._process(cmd, t)
@@ -757,6 +870,8 @@ class UrEmulator:
             speed, accel = state.input_double[d + 6], state.input_double[d + 7]
             asynchronous = state.input_int[i + 1] == 1
             state.freeze(t)
+            self._after_rest.clear()
+            self._contact_watch = None
             state.move = LinearMove(list(state.pose), target, speed, accel, t,
                                     scale=state.speed_slider)
             self._move_count += 1
@@ -765,13 +880,22 @@ class UrEmulator:
             if asynchronous:
                 self._signal_done()
         elif cmd == CMD_STOPL:
-            state.freeze(t)
-            self.commands.append(('stopl', (state.input_double[d],), t))
-            self._signal_done()
+            decel, asynchronous = state.input_double[d], state.input_int[i + 1] == 1
+            state.decelerate(t, decel)
+            self._after_rest.clear()
+            self._contact_watch = None
+            self.commands.append(('stopl', (decel,), t))
+            if asynchronous or state.move is None:
+                self._signal_done()
+            else:
+                self._pending_done = True  # stopl returns once the arm is at rest
         elif cmd == CMD_STOP_SCRIPT:
             state.freeze(t)
             state.program_running = False
+            self._program_stopped()
             self.commands.append(('stop_script', (), t))
+        elif self._process_cell(cmd, t):
+            pass
         else:
             self.commands.append((f'cmd {cmd}', (), t))
             if cmd not in _STREAMING_CMDS:
@@ -783,7 +907,7 @@ class UrEmulator:
 
     def _run_move_hooks(self, t: float) -> None:
         move = self.state.move
-        if move is None or not self._move_hooks:
+        if not isinstance(move, LinearMove) or not self._move_hooks:
             return
         fraction = move.fraction(t)
         due = [h for h in self._move_hooks if h[0] == self._move_count and fraction >= h[1]]

@@ -1,0 +1,246 @@
+"""
+Safety stops and link faults beyond those of :mod:`~moransac_core.robot.emulator.server`: the
+safeguard stop, the emergency stop, arbitrary safety bits, a controller that stalls after
+answering the port probe, and inputs the controller stops seeing.
+
+:class:`FaultsMixin` is a part of :class:`~moransac_core.robot.emulator.server.UrEmulator`; it
+only reads and changes the emulator's state under its lock.
+
+What a real CB3 (PolyScope 3.x) does, and what the emulator does alike:
+
+* **Safeguard stop** (a light curtain or door on the safeguard input; stop category 2): the
+  arm brakes along its path and stays powered, the program is *paused* (``runtime_state``
+  PAUSED, ``safety_mode`` SAFEGUARD_STOP, bits 4 and 10). When the input closes again the
+  program resumes by itself (``safeguard_reset='automatic'``, the default: no reset input
+  configured), or, with a Safeguard Reset input configured (``'manual'``), only on a reset
+  (:meth:`FaultsMixin.safeguard_reset`, or the dashboard's ``play``). The interrupted
+  ``movel`` continues to its target.
+* **Emergency stop** (stop category 1): the arm brakes, then its power is cut (brakes on,
+  ``robot_mode`` POWER_OFF); the program is stopped. Releasing the button clears the safety
+  mode, but the arm stays off until ``power on`` (IDLE) and ``brake release`` (RUNNING), and
+  the control script must be uploaded again (ur_rtde does that on reconnect).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from moransac_core.robot.emulator.model import ControllerState, LinearMove
+from moransac_core.robot.emulator.motion import SpeedMove
+from moransac_core.robot.emulator.safety import STOP_BITS, SafetyBit
+
+if TYPE_CHECKING:
+    from moransac_core.robot.emulator.server import EmulatorConfig
+
+__all__ = ['FaultsMixin']
+
+log = logging.getLogger(__name__)
+
+_CATEGORY_0_BITS = 1 << SafetyBit.VIOLATION | 1 << SafetyBit.FAULT
+
+
+class FaultsMixin:
+    """Safeguard and emergency stops, safety bits, a stall after the probe, frozen inputs."""
+
+    config: EmulatorConfig
+    state: ControllerState
+    lock: threading.RLock
+    commands: list[tuple[str, tuple, float]]
+    now: Callable[[], float]
+    _pending_done: bool
+    _after_rest: list[Callable[[float], None]]
+
+    def _init_faults(self) -> None:
+        self._resume_spec: tuple | None = None
+        self._stall = False
+        self._stall_answer_version = True
+        self._stall_served_left = 0
+        self._inputs_frozen = False
+
+    def _reset_faults(self) -> None:
+        self._init_faults()
+
+    def _stop_program(self, t: float, decel_m_s2: float | None, why: str) -> None:
+        """The program stops (its watchdogs go with it); the arm brakes (None: at once)."""
+        state = self.state
+        if decel_m_s2 is None:
+            state.freeze(t)
+        else:
+            state.decelerate(t, decel_m_s2)
+        state.program_running = False
+        state.paused = False
+        self._pending_done = False
+        self._after_rest.clear()
+        self._resume_spec = None
+        self._program_stopped()
+        self.commands.append((why, (), t))
+
+    def _program_stopped(self) -> None:
+        """Hook: the program stopped (the control script model clears its watchdog)."""
+
+    # -- safeguard stop --------------------------------------------------------------------
+
+    def set_safeguard_stop(self, on: bool = True) -> None:
+        """
+        Open (``on``) or close the safeguard input. Open: the arm brakes at
+        ``config.safety_stop_decel_m_s2`` and the program pauses. Closed: the program resumes
+        (``config.safeguard_reset == 'automatic'``) or waits for :meth:`safeguard_reset`.
+        """
+        with self.lock:
+            state, t = self.state, self.now()
+            if on and not state.safety.safeguard:
+                state.safety.safeguard = True
+                if state.program_running and not state.paused:
+                    state.paused = True
+                    self._resume_spec = self._resume_of(state.move)
+                state.decelerate(t, self.config.safety_stop_decel_m_s2)
+                self.commands.append(('safeguard_stop', (True,), t))
+            elif not on and state.safety.safeguard:
+                state.safety.safeguard = False
+                self.commands.append(('safeguard_stop', (False,), t))
+                if self.config.safeguard_reset == 'automatic':
+                    self._resume(t)
+        log.warning('UR emulator: safeguard stop %s', 'set' if on else 'released')
+
+    def safeguard_reset(self) -> bool:
+        """The Safeguard Reset input (or the dashboard's ``play``): resume a paused program
+        once no stop holds the arm; True when it resumed."""
+        with self.lock:
+            return self._resume(self.now())
+
+    @staticmethod
+    def _resume_of(move: object) -> tuple | None:
+        if isinstance(move, LinearMove):
+            return ('movel', list(move.target), move.speed_m_s, move.accel_m_s2)
+        if isinstance(move, SpeedMove):
+            return ('speedl', list(move.xd), move.accel)
+        return None
+
+    def _resume(self, t: float) -> bool:
+        state = self.state
+        if not (state.program_running and state.paused) or state.safety.holds_arm:
+            return False
+        state.paused = False
+        spec, self._resume_spec = self._resume_spec, None
+
+        def restart(t: float) -> None:
+            if spec is None:
+                return
+            if spec[0] == 'movel':
+                state.move = LinearMove(list(state.pose), spec[1], spec[2], spec[3], t,
+                                        scale=state.speed_slider)
+            else:
+                state.move = SpeedMove(list(state.pose), spec[1], spec[2], t)
+
+        self._after_rest.insert(0, restart)
+        self.commands.append(('resume', (), t))
+        return True
+
+    # -- emergency stop --------------------------------------------------------------------
+
+    def set_emergency_stop(self, on: bool = True, source: str = 'robot') -> None:
+        """
+        Press (``on``) or release an emergency stop: ``source`` ``'robot'`` (the pendant's
+        button) or ``'system'`` (the controller's e-stop input). Pressed: the arm brakes at
+        ``config.safety_stop_decel_m_s2``, the program stops, and at rest the arm is powered
+        off. Released: the safety mode is normal again; the arm stays off until
+        :meth:`power_on` and :meth:`brake_release` (the dashboard's ``power on``,
+        ``brake release``).
+        """
+        if source not in ('robot', 'system'):
+            raise ValueError(f"source must be 'robot' or 'system', got {source!r}")
+        with self.lock:
+            state, t = self.state, self.now()
+            if on:
+                state.safety.emergency = source
+                self._stop_program(t, self.config.safety_stop_decel_m_s2, 'emergency_stop')
+            else:
+                state.safety.emergency = None
+                self.commands.append(('emergency_stop_released', (), t))
+        log.warning('UR emulator: %s emergency stop %s', source,
+                    'pressed' if on else 'released')
+
+    def power_on(self) -> bool:
+        """Power the arm (brakes still on: IDLE); False while an e-stop is pressed."""
+        with self.lock:
+            if self.state.safety.emergency is not None:
+                return False
+            self.state.safety.powered = True
+            return True
+
+    def brake_release(self) -> bool:
+        """Release the brakes of a powered arm (RUNNING); False when it is off."""
+        with self.lock:
+            if not self.state.safety.powered:
+                return False
+            self.state.safety.brakes_released = True
+            return True
+
+    def _safety_step(self, t: float) -> None:
+        """Tick: an e-stopped arm loses power once it is at rest (stop category 1)."""
+        safety = self.state.safety
+        if safety.emergency is not None and self.state.move is None and safety.powered:
+            safety.powered = False
+            safety.brakes_released = False
+
+    # -- arbitrary bits --------------------------------------------------------------------
+
+    def set_safety_bits(self, bits: int | None) -> None:
+        """
+        Report ``safety_status_bits`` as ``bits`` (None: derive them from the stops again),
+        with the safety mode the most severe bit implies. Any stop bit stops the program:
+        a violation or fault (bits 8, 9; stop category 0) stops the arm at once, the others
+        brake it at ``config.safety_stop_decel_m_s2``.
+        """
+        with self.lock:
+            t = self.now()
+            self.state.safety.bits_override = None if bits is None else int(bits)
+            if bits is not None and bits & STOP_BITS and self.state.program_running:
+                decel = None if bits & _CATEGORY_0_BITS else self.config.safety_stop_decel_m_s2
+                self._stop_program(t, decel, 'safety_bits')
+            elif bits is not None and bits & STOP_BITS:
+                self.state.decelerate(t, self.config.safety_stop_decel_m_s2)
+
+    # -- link faults -----------------------------------------------------------------------
+
+    def stall_after_probe(self, on: bool = True, answer_version: bool = True) -> None:
+        """
+        Stall new RTDE connections (those already open go on) until called with ``on=False``.
+
+        With ``answer_version`` every new connection is answered only its protocol-version
+        requests: the pure-Python probe (a connect and a ``'V'`` request) passes every time,
+        and every ur_rtde constructor then hangs at its controller-version request. Without,
+        the next connection (the probe's) is served in full and every later one is accepted
+        and never sent a byte.
+        """
+        with self.lock:
+            self._stall = bool(on)
+            self._stall_answer_version = bool(answer_version)
+            self._stall_served_left = 0 if answer_version else 1
+        log.warning('UR emulator: %s after the probe', 'stalling' if on else 'no longer stalling')
+
+    def _stalls_new_connection(self) -> str | None:
+        """For a new RTDE connection: None (serve it), ``'version'`` (answer only ``'V'``)
+        or ``'silent'``."""
+        with self.lock:
+            if not self._stall:
+                return None
+            if self._stall_answer_version:
+                return 'version'
+            if self._stall_served_left > 0:
+                self._stall_served_left -= 1
+                return None
+            return 'silent'
+
+    def freeze_inputs(self, on: bool = True) -> None:
+        """
+        Receive every RTDE input package and ignore it (no register, output or slider
+        changes, no watchdog kick) while the output stream goes on: the controller side of a
+        client whose writes no longer arrive.
+        """
+        with self.lock:
+            self._inputs_frozen = bool(on)
+        log.warning('UR emulator: inputs %s', 'frozen' if on else 'applied again')
