@@ -28,6 +28,14 @@ grasp_planner:
       vacuum_active_high: true      # analog: vacuum when the reading >= threshold
       vacuum_threshold: 5.0         # analog only, V or mA
       stop_accel_m_s2: 4.0
+      cell_check: verify            # verify: refuse to connect unless the controller's TCP and payload
+                                    # match these | set: send them at connect | off: trust the pendant
+      tcp_offset: [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]   # the cup's tip in the flange frame: MEASURE YOURS
+      tcp_tolerance_m: 0.001
+      payload_kg: 0.5               # cup, holder, camera and hoses
+      payload_cog_m: [0.0, 0.0, 0.05]
+      payload_tolerance_kg: 0.05
+      watchdog_hz: 2.0              # the control script stops the arm if not kicked this often (0: off)
       isolate_driver: true          # ur_rtde in a worker process: a stalled or crashing driver
                                     # cannot freeze or kill the node
     safety:                         # base frame

@@ -83,7 +83,7 @@ from moransac_core.robot import (
     make_robot,
 )
 from moransac_core.robot.clearing import Attempt, ClearConfig, TableClearer
-from moransac_core.robot.config import BACKENDS
+from moransac_core.robot.config import BACKENDS, CELL_CHECKS
 from moransac_core.robot.frames import (
     TF_HZ_RANGE,
     FramesConfig,
@@ -131,7 +131,8 @@ TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90
 """What ``ros2 param describe`` shows; GraspConfig validates every field."""
 _CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
             'robot.suction_output': ('standard', 'tool'),
-            'robot.vacuum_input': ('digital', 'analog'), 'pick.contact': CONTACT_MODES}
+            'robot.vacuum_input': ('digital', 'analog'), 'pick.contact': CONTACT_MODES,
+            'robot.cell_check': CELL_CHECKS}
 
 
 def grasp_planner_specs() -> list[ParamSpec]:

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from moransac_core.robot import (
+    CellSetupError,
     DriverMissingError,
     EmergencyStopError,
     MotionStoppedError,
@@ -61,6 +62,9 @@ class Rig:
         self.arrive = True                # an asynchronous moveL gets there at once
         self.scaling = 1.0                # getSpeedScalingCombined
         self.force = [1.0, -2.0, 3.0, 0.0, 0.0, 0.0]  # getActualTCPForce: a CB3's offset
+        self.tcp = list(RobotConfig().tcp_offset)  # the pendant's TCP: the configured one
+        self.payload = RobotConfig().payload_kg
+        self.kicks = 0
 
     def enter(self, name: str, *args: object) -> None:
         self.calls.append((name, args))
@@ -103,6 +107,28 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
         def stopL(self, accel):
             rig.enter('stopL', accel)
 
+        def getTCPOffset(self):
+            rig.enter('getTCPOffset')
+            return list(rig.tcp)
+
+        def setTcp(self, pose):
+            rig.enter('setTcp', list(pose))
+            rig.tcp = list(pose)
+            return True
+
+        def setPayload(self, mass, cog):
+            rig.enter('setPayload', mass, list(cog))
+            rig.payload = mass
+            return True
+
+        def setWatchdog(self, hz):
+            rig.enter('setWatchdog', hz)
+            return True
+
+        def kickWatchdog(self):
+            rig.kicks += 1
+            return True
+
     class Receive(Base):
         kind = 'RTDEReceiveInterface'
 
@@ -130,6 +156,9 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
 
         def getActualTCPForce(self):
             return list(rig.force)
+
+        def getPayload(self):
+            return rig.payload
 
         def isProtectiveStopped(self):
             return bool(rig.safety_bits >> 2 & 1)
@@ -197,8 +226,11 @@ def test_connect_opens_all_three_and_close_disconnects(rig: Rig) -> None:
     assert rig.calls[:3] == [('RTDEReceiveInterface', ('10.0.0.9', 125.0)),
                              ('RTDEControlInterface', ('10.0.0.9', 125.0)),
                              ('RTDEIOInterface', ('10.0.0.9',))]
+    # Then the cell check (the TCP; the payload is read from the receive stream) and the
+    # watchdog.
+    assert rig.names()[3:5] == ['getTCPOffset', 'setWatchdog']
     robot.close()
-    assert sorted(rig.names()[3:]) == ['RTDEControlInterface.disconnect',
+    assert sorted(rig.names()[5:]) == ['RTDEControlInterface.disconnect',
                                        'RTDEIOInterface.disconnect',
                                        'RTDEReceiveInterface.disconnect']
     assert not robot.is_connected and not robot.is_live
@@ -375,6 +407,51 @@ def test_a_seal_lost_during_a_held_move_stops_the_arm(rig: Rig) -> None:
     robot.watch_vacuum(False)  # released: moves no longer look at the sensor
     rig.arrive = True
     robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+
+
+def test_connect_refuses_a_tcp_left_at_the_flange(rig: Rig) -> None:
+    rig.tcp = [0.0] * 6
+    with pytest.raises(CellSetupError, match=r'the flange: no TCP set.*robot\.tcp_offset'):
+        _robot().connect()
+    assert 'moveL' not in rig.names() and 'setTcp' not in rig.names()
+    assert all(not i.up for i in rig.made)  # everything it opened was closed again
+    assert rig.names().count('RTDEReceiveInterface') == 1  # a set-up error is not retried
+    # Within the tolerance it connects; a rotated TCP is refused as well.
+    rig.tcp = [0.0, 0.0005, 0.15, 0.0, 0.0, 0.0]
+    _robot(connect_retries=0).connect()
+    rig.tcp = [0.0, 0.0, 0.15, 0.0, 0.0, 0.05]  # 3 degrees about z
+    with pytest.raises(CellSetupError, match='deg apart'):
+        _robot().connect()
+
+
+def test_connect_refuses_a_wrong_payload_or_sets_the_cell_when_asked(rig: Rig) -> None:
+    rig.payload = 2.0
+    with pytest.raises(CellSetupError, match=r'payload of 2\.000 kg'):
+        _robot().connect()
+    rig.tcp = [0.0] * 6
+    robot = _robot(cell_check='set', tcp_offset=(0.0, 0.0, 0.18, 0.0, 0.0, 0.0),
+                   payload_kg=0.7)
+    before = len(rig.calls)
+    robot.connect()
+    assert rig.tcp == [0.0, 0.0, 0.18, 0.0, 0.0, 0.0] and rig.payload == 0.7
+    names = rig.names()[before:]
+    assert names.index('setTcp') < names.index('getTCPOffset')  # sent, then read back
+    rig.tcp = [0.0] * 6
+    _robot(cell_check='off').connect()  # trusting the pendant
+
+
+def test_the_watchdog_is_set_and_kicked_until_close(rig: Rig) -> None:
+    robot = _robot(watchdog_hz=5.0)
+    robot.connect()
+    assert ('setWatchdog', (5.0,)) in rig.calls
+    time.sleep(0.5)
+    assert rig.kicks >= 0.5 * 25 * 0.5  # 25 Hz asked; half of it on a loaded machine
+    robot.close()
+    kicks = rig.kicks
+    time.sleep(0.2)
+    assert rig.kicks == kicks  # no kick after close
+    _robot(watchdog_hz=0.0).connect()
+    assert rig.names().count('setWatchdog') == 1
 
 
 def test_a_vacuum_contact_stops_the_approach_at_the_seal(rig: Rig) -> None:

@@ -28,6 +28,7 @@ from moransac_core.robot.config import (
     load_robot_config,
 )
 from moransac_core.robot.errors import (
+    CellSetupError,
     DriverMissingError,
     EmergencyStopError,
     MotionStoppedError,
@@ -57,6 +58,7 @@ from moransac_core.robot.sim import SimClock, SimFaults, SimRobot
 from moransac_core.robot.ur_rtde_robot import UrRtdeRobot
 
 __all__ = [
+    'CellSetupError',
     'Clock',
     'DriverMissingError',
     'EmergencyStopError',

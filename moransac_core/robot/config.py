@@ -37,6 +37,7 @@ from moransac_core.robot.transforms import translation_quaternion_to_matrix
 
 __all__ = [
     'BACKENDS',
+    'CELL_CHECKS',
     'HandEye',
     'PickConfig',
     'RobotConfig',
@@ -46,6 +47,7 @@ __all__ = [
 ]
 
 BACKENDS = ('sim', 'ur_rtde')
+CELL_CHECKS = ('verify', 'set', 'off')
 _LOOK_DOWN = (math.pi, 0.0, 0.0)  # rotation vector of a tool z axis pointing down (-z base)
 
 
@@ -118,6 +120,23 @@ class RobotConfig:
         ``>= vacuum_threshold`` when true, ``<=`` when false.
     vacuum_threshold : analog threshold, in the input's unit (V or mA).
     stop_accel_m_s2 : deceleration of ``stopL``.
+    cell_check : at every connect, compare the controller's TCP offset (``getTCPOffset``)
+        and payload (``getPayload``, where the controller reports it) with ``tcp_offset``
+        and ``payload_kg``: ``'verify'`` refuses to connect on a mismatch (CellSetupError),
+        ``'set'`` sends them (``setTcp``, ``setPayload``) and reads them back, ``'off'``
+        trusts the pendant. A TCP left at the flange would drive the cup its own length
+        into the object. Not in dry run (no control interface is opened).
+    tcp_offset : (6,) the TCP in the flange frame, a UR pose (metres, rotation vector): the
+        suction cup's tip. Measure yours (the pendant's TCP wizard).
+    tcp_tolerance_m : how far the controller's TCP position may differ (its rotation by
+        this over 0.1 m, in radians: 1 mm, about 0.6 degrees).
+    payload_kg : the tool's mass (cup, holder, camera, hoses), what the controller's
+        payload must say.
+    payload_cog_m : (3,) the tool's centre of gravity in the flange frame.
+    payload_tolerance_kg : how far the controller's payload may differ.
+    watchdog_hz : ur_rtde's watchdog (``setWatchdog``): the control script stops the arm
+        when this process has not kicked it for 1 / ``watchdog_hz`` seconds (a frozen or
+        crashed driver); a thread kicks it 5 times as often. 0 switches it off.
     isolate_driver : run ur_rtde in a worker process
         (:class:`~moransac_core.robot.process_robot.ProcessRobot`), so that a controller that
         stalls it, or a crash inside it, ends that process with an error instead of freezing
@@ -145,6 +164,13 @@ class RobotConfig:
     vacuum_active_high: bool = True
     vacuum_threshold: float = 5.0
     stop_accel_m_s2: float = 4.0
+    cell_check: str = 'verify'
+    tcp_offset: tuple[float, ...] = (0.0, 0.0, 0.15, 0.0, 0.0, 0.0)
+    tcp_tolerance_m: float = 0.001
+    payload_kg: float = 0.5
+    payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.05)
+    payload_tolerance_kg: float = 0.05
+    watchdog_hz: float = 2.0
     isolate_driver: bool = True
 
     def __post_init__(self) -> None:
@@ -177,6 +203,17 @@ class RobotConfig:
         _positive(self, 'stop_accel_m_s2', 20.0)
         if not (is_number(self.min_speed_scaling) and 0 < self.min_speed_scaling <= 1):
             fail(self, 'min_speed_scaling', 'in (0, 1]')
+        _choice(self, 'cell_check', CELL_CHECKS)
+        _vector_field(self, 'tcp_offset', 6)
+        if max(abs(v) for v in self.tcp_offset[:3]) > 0.5:
+            fail(self, 'tcp_offset', 'a TCP within 0.5 m of the flange')
+        _positive(self, 'tcp_tolerance_m', 0.05)
+        if not (is_number(self.payload_kg) and 0 <= self.payload_kg <= 5.0):
+            fail(self, 'payload_kg', 'a number in [0, 5] kg (a UR5 carries 5 kg)')
+        _vector_field(self, 'payload_cog_m', 3)
+        _positive(self, 'payload_tolerance_kg', 5.0)
+        if not (is_number(self.watchdog_hz) and 0 <= self.watchdog_hz <= 50):
+            fail(self, 'watchdog_hz', 'a number in [0, 50] Hz (0: off)')
 
 
 def _box_corners(centre: tuple[float, float, float],

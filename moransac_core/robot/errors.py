@@ -11,6 +11,7 @@ the arm (:class:`ProtectiveStopError`, a person must clear it) and a grasp that 
 from moransac_core.errors import MoransacError
 
 __all__ = [
+    'CellSetupError',
     'DriverMissingError',
     'EmergencyStopError',
     'MotionStoppedError',
@@ -32,6 +33,11 @@ class RobotError(MoransacError):
 
 class DriverMissingError(RobotError):
     """The backend's driver package (ur_rtde) is not installed."""
+
+
+class CellSetupError(RobotError):
+    """The controller's TCP or payload differs from the configuration (``robot.tcp_offset``,
+    ``robot.payload_kg``); nothing moves until they match, and a reconnect does not help."""
 
 
 class RobotConnectionError(RobotError):

@@ -49,6 +49,7 @@ import numpy as np
 
 from moransac_core.robot.config import RobotConfig, SafetyConfig
 from moransac_core.robot.errors import (
+    CellSetupError,
     DriverMissingError,
     EmergencyStopError,
     MotionStoppedError,
@@ -103,6 +104,7 @@ _STEADY_M = 2e-5
 through the last fraction of a millimetre)."""
 RTDE_PORT = 30004
 _CONTROL_DISCONNECT_S = 1.0
+_TCP_LEVER_M = 0.1  # a TCP rotation error counts as the tip's shift this far from the flange
 _SETTLE_PERIODS = 10  # RTDE periods to wait for the receive stream to show why a move failed
 DASHBOARD_PORT = 29999
 # An RTDE 'V' (request protocol version) package asking for version 2: size 5, type 86, 2.
@@ -209,6 +211,11 @@ class UrRtdeRobot(CommandGate, Robot):
         self._stop_requested = threading.Event()
         self._watching_vacuum = False
         self._abandoned: list[threading.Thread] = []  # calls past their bound, maybe inside
+        # ur_rtde's control commands are a register handshake each: one at a time (the
+        # watchdog's kicks come from a thread of their own).
+        self._control_lock = threading.Lock()
+        self._watchdog_stop = threading.Event()
+        self._watchdog: threading.Thread | None = None
         #: Called at every poll of a move (ProcessRobot's worker sends its heartbeat here).
         self.on_poll: Callable[[], None] | None = None
 
@@ -330,9 +337,10 @@ class UrRtdeRobot(CommandGate, Robot):
         for attempt in range(1, attempts + 1):
             try:
                 self._open(*modules)
-            except RegistersInUseError:
+            except (RegistersInUseError, CellSetupError):
                 self.close()
-                raise  # another client holds the registers: trying again cannot help
+                raise  # another client holds the registers, or the cell is set up
+                # otherwise: trying again cannot help
             except RobotConnectionError as error:
                 last = error
                 self.close()
@@ -351,6 +359,9 @@ class UrRtdeRobot(CommandGate, Robot):
     def _open(self, control_mod: ModuleType, receive_mod: ModuleType,
               io_mod: ModuleType) -> None:
         cfg = self.config
+        # A fresh lock for the fresh interfaces: a call abandoned on the old ones (a silent
+        # controller) may hold the old lock forever.
+        self._control_lock = threading.Lock()
         probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
         if probe:
             probe_controller(cfg.ip, cfg.connect_timeout_s, dashboard=not cfg.dry_run)
@@ -370,6 +381,100 @@ class UrRtdeRobot(CommandGate, Robot):
         if probe:
             probe_controller(cfg.ip, cfg.connect_timeout_s)
         self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
+        self._check_cell()
+        self._start_watchdog()
+
+    def _control_call(self, what: str, name: str, *args: Any) -> Any:
+        """A bounded call of the control interface's ``name``, one command at a time."""
+        method, lock = getattr(self._need('control'), name), self._control_lock
+
+        def locked(*values: Any) -> Any:
+            with lock:
+                return method(*values)
+
+        return self._call(what, locked, *args)
+
+    def _check_cell(self) -> None:
+        """
+        Compare (or, with ``cell_check: set``, first send) the controller's TCP offset and
+        payload with the configuration; CellSetupError on a mismatch.
+        """
+        cfg = self.config
+        if cfg.cell_check == 'off':
+            log.warning('cell_check is off: the TCP offset and payload on the controller at '
+                        '%s are not checked', cfg.ip)
+            return
+        expected = np.asarray(cfg.tcp_offset, dtype=float)
+        if cfg.cell_check == 'set':
+            if self._control_call('setTcp', 'setTcp', expected.tolist()) is False:
+                raise CellSetupError(f'setTcp({expected.tolist()}) was refused by {cfg.ip}')
+            if self._control_call('setPayload', 'setPayload', float(cfg.payload_kg),
+                                  [float(v) for v in cfg.payload_cog_m]) is False:
+                raise CellSetupError(f'setPayload({cfg.payload_kg} kg) was refused by '
+                                     f'{cfg.ip}')
+        tcp = np.asarray(self._control_call('getTCPOffset', 'getTCPOffset'), dtype=float)
+        if tcp.shape != (6,) or not np.all(np.isfinite(tcp)):
+            raise CellSetupError(f'getTCPOffset returned {tcp.tolist()!r}, not 6 numbers')
+        shift = float(np.linalg.norm(tcp[:3] - expected[:3]))
+        turn = rotation_angle(tcp, expected)
+        if shift > cfg.tcp_tolerance_m or turn * _TCP_LEVER_M > cfg.tcp_tolerance_m:
+            at_flange = ' (the flange: no TCP set)' if not np.any(tcp) else ''
+            raise CellSetupError(
+                f'the controller at {cfg.ip} has the TCP {np.round(tcp, 4).tolist()}'
+                f'{at_flange}, robot.tcp_offset is {np.round(expected, 4).tolist()} '
+                f'({shift * 1e3:.1f} mm, {math.degrees(turn):.1f} deg apart): set the TCP on the '
+                "pendant (Installation > TCP) or robot.tcp_offset to the cup's tip, or "
+                'robot.cell_check: set to send it at connect')
+        payload = self._read_payload()
+        if payload is not None and abs(payload - cfg.payload_kg) > cfg.payload_tolerance_kg:
+            raise CellSetupError(
+                f'the controller at {cfg.ip} has a payload of {payload:.3f} kg, '
+                f'robot.payload_kg is {cfg.payload_kg} kg: set it on the pendant '
+                '(Installation > Payload) or in the config, or robot.cell_check: set')
+        log.info('cell check at %s: TCP %s, payload %s', cfg.ip, np.round(tcp, 4).tolist(),
+                 'not reported' if payload is None else f'{payload:.3f} kg')
+
+    def _read_payload(self) -> float | None:
+        """The controller's payload mass, or None where its RTDE does not report it."""
+        receive = self._need('receive')
+        getter = getattr(receive, 'getPayload', None)
+        if getter is None:
+            return None
+        try:
+            value = float(self._call('getPayload', getter))
+        except RobotTimeoutError:
+            raise
+        except RobotError as error:  # not in the controller's output recipe (older CB3)
+            log.info('payload not reported by %s: %s', self.config.ip, error)
+            return None
+        return value if math.isfinite(value) else None
+
+    def _start_watchdog(self) -> None:
+        """``setWatchdog(watchdog_hz)`` and a thread that kicks it 5 times as often."""
+        hz = self.config.watchdog_hz
+        if hz <= 0:
+            return
+        if self._control_call('setWatchdog', 'setWatchdog', float(hz)) is False:
+            raise RobotConnectionError(f'setWatchdog({hz}) was refused by {self.config.ip}')
+        control, stop, lock = self._control, threading.Event(), self._control_lock
+        self._watchdog_stop = stop
+        period = 1.0 / (5.0 * hz)
+
+        def kick() -> None:
+            # Unbounded on purpose: a kick that hangs starves the watchdog, and the
+            # controller then stops the arm, which is what the watchdog is for.
+            while not stop.wait(period):
+                try:
+                    with lock:
+                        if stop.is_set():
+                            return
+                        control.kickWatchdog()
+                except Exception as error:  # the link dropped: the controller acts on it
+                    log.debug('kickWatchdog: %s', error)
+                    return
+
+        self._watchdog = threading.Thread(target=kick, name='ur_rtde watchdog', daemon=True)
+        self._watchdog.start()
 
     def _construct(self, what: str, cls: Callable[..., Any], *args: Any) -> Any:
         try:
@@ -391,7 +496,11 @@ class UrRtdeRobot(CommandGate, Robot):
         # A call abandoned past its bound may still be inside an interface: give it the
         # I/O bound to return before the interface is disconnected under it (ur_rtde then
         # crashes the process).
+        self._watchdog_stop.set()
         deadline = time.monotonic() + self.config.io_timeout_s
+        if self._watchdog is not None:
+            self._watchdog.join(self.config.io_timeout_s)
+            self._watchdog = None
         for thread in self._abandoned:
             thread.join(max(0.0, deadline - time.monotonic()))
         self._abandoned = [thread for thread in self._abandoned if thread.is_alive()]
@@ -501,7 +610,7 @@ class UrRtdeRobot(CommandGate, Robot):
         target = self._gated_move(pose, speed_m_s, accel_m_s2)
         if target is None:
             return False
-        control = self._need('control')
+        self._need('control')
         if self.protective_stopped():
             raise self._diagnose('moveL', None)
         if self._stop_requested.is_set():  # requested between moves: none is sent after it
@@ -514,8 +623,8 @@ class UrRtdeRobot(CommandGate, Robot):
         # Asynchronous: ur_rtde's control script runs the move in a thread and keeps reading
         # commands, so a stopL reaches the arm during the move (a blocking moveL runs inline
         # and cannot be stopped until it ends).
-        done = self._call('moveL', control.moveL, [float(v) for v in target], float(speed_m_s),
-                          float(accel_m_s2), True)
+        done = self._control_call('moveL', 'moveL', [float(v) for v in target],
+                                  float(speed_m_s), float(accel_m_s2), True)
         if done is False:
             self._settled_error('moveL')
         return self._watch_move(target, move_duration_s(start, target, speed_m_s, accel_m_s2),
@@ -685,5 +794,4 @@ class UrRtdeRobot(CommandGate, Robot):
         if self.dry_run:
             self._withheld('stop')
             return
-        control = self._need('control')
-        self._call('stopL', control.stopL, self.config.stop_accel_m_s2)
+        self._control_call('stopL', 'stopL', self.config.stop_accel_m_s2)
