@@ -65,6 +65,7 @@ class Rig:
         self.tcp = list(RobotConfig().tcp_offset)  # the pendant's TCP: the configured one
         self.payload = RobotConfig().payload_kg
         self.kicks = 0
+        self.runtime = 2  # getRuntimeState: playing
 
     def enter(self, name: str, *args: object) -> None:
         self.calls.append((name, args))
@@ -159,6 +160,9 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
 
         def getPayload(self):
             return rig.payload
+
+        def getRuntimeState(self):
+            return rig.runtime
 
         def isProtectiveStopped(self):
             return bool(rig.safety_bits >> 2 & 1)
@@ -452,6 +456,17 @@ def test_the_watchdog_is_set_and_kicked_until_close(rig: Rig) -> None:
     assert rig.kicks == kicks  # no kick after close
     _robot(watchdog_hz=0.0).connect()
     assert rig.names().count('setWatchdog') == 1
+
+
+def test_a_control_script_that_stops_mid_move_ends_the_move_at_once(rig: Rig) -> None:
+    robot = _robot(move_timeout_margin_s=30.0)
+    robot.connect()
+    rig.arrive = False
+    threading.Timer(0.2, lambda: setattr(rig, 'runtime', 1)).start()  # the watchdog fired
+    start = time.monotonic()
+    with pytest.raises(RobotError, match='control script stopped during the move'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    assert time.monotonic() - start < 2.0  # not the 30 s bound
 
 
 def test_a_vacuum_contact_stops_the_approach_at_the_seal(rig: Rig) -> None:

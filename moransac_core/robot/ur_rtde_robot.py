@@ -104,6 +104,7 @@ _STEADY_M = 2e-5
 through the last fraction of a millimetre)."""
 RTDE_PORT = 30004
 _CONTROL_DISCONNECT_S = 1.0
+_RUNTIME_STOPPED = 1  # getRuntimeState: 0 stopping, 1 stopped, 2 playing, 3 pausing, 4 paused
 _TCP_LEVER_M = 0.1  # a TCP rotation error counts as the tip's shift this far from the flange
 _SETTLE_PERIODS = 10  # RTDE periods to wait for the receive stream to show why a move failed
 DASHBOARD_PORT = 29999
@@ -161,6 +162,27 @@ def probe_controller(ip: str, timeout_s: float, dashboard: bool = False) -> None
                                        'connection or answered something else')
 
 
+def dashboard_command(ip: str, command: str, timeout_s: float) -> str:
+    """
+    Send one command to the controller's dashboard server (port 29999) and return its
+    answer line, within ``timeout_s`` for the connect and each read (pure Python: no
+    ur_rtde object to leave behind).
+    """
+    try:
+        with socket.create_connection((ip, DASHBOARD_PORT), timeout=timeout_s) as conn:
+            conn.settimeout(timeout_s)
+            reader = conn.makefile('rb')
+            reader.readline()  # the greeting
+            conn.sendall(command.encode() + b'\n')
+            return reader.readline().decode(errors='replace').strip()
+    except TimeoutError as error:
+        raise RobotTimeoutError(f'dashboard {command!r} at {ip}: no answer within '
+                                f'{timeout_s:.3g} s') from error
+    except OSError as error:
+        raise RobotConnectionError(f'dashboard {command!r} at {ip}: '
+                                   f'{error.strerror or error}') from error
+
+
 def rotation_angle(pose_a: np.ndarray, pose_b: np.ndarray) -> float:
     """The angle (rad) between the orientations of two (6,) UR poses: their rotation vectors
     compared as rotations (a tool straight down reads [pi, 0, 0] or [-pi, 0, 0] alike)."""
@@ -214,6 +236,7 @@ class UrRtdeRobot(CommandGate, Robot):
         # ur_rtde's control commands are a register handshake each: one at a time (the
         # watchdog's kicks come from a thread of their own).
         self._control_lock = threading.Lock()
+        self._script_stopped = False  # stop() ended the control script (dashboard stop)
         self._watchdog_stop = threading.Event()
         self._watchdog: threading.Thread | None = None
         #: Called at every poll of a move (ProcessRobot's worker sends its heartbeat here).
@@ -362,6 +385,7 @@ class UrRtdeRobot(CommandGate, Robot):
         # A fresh lock for the fresh interfaces: a call abandoned on the old ones (a silent
         # controller) may hold the old lock forever.
         self._control_lock = threading.Lock()
+        self._script_stopped = False
         probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
         if probe:
             probe_controller(cfg.ip, cfg.connect_timeout_s, dashboard=not cfg.dry_run)
@@ -613,6 +637,9 @@ class UrRtdeRobot(CommandGate, Robot):
         self._need('control')
         if self.protective_stopped():
             raise self._diagnose('moveL', None)
+        if self._script_stopped:
+            raise RobotConnectionError('moveL: not sent: the control script was stopped after '
+                                       'a safety stop; reconnect (after the stop is cleared)')
         if self._stop_requested.is_set():  # requested between moves: none is sent after it
             raise MotionStoppedError('moveL: not sent, a stop was requested (clear_stop() '
                                      'allows moves again)')
@@ -666,13 +693,14 @@ class UrRtdeRobot(CommandGate, Robot):
         sense_vacuum = self._watching_vacuum or mode == 'vacuum'
         tare: np.ndarray | None = None
 
-        def read() -> tuple[int, list, float, bool | None, list | None]:
+        def read() -> tuple[int, list, float, bool | None, list | None, int]:
             # One bounded call (one thread) for the whole poll: the receive interface's
             # cached state.
             return (int(receive.getSafetyStatusBits()), list(receive.getActualTCPPose()),
                     float(receive.getSpeedScalingCombined()),
                     self._vacuum_reading(receive) if sense_vacuum else None,
-                    list(receive.getActualTCPForce()) if mode == 'force' else None)
+                    list(receive.getActualTCPForce()) if mode == 'force' else None,
+                    int(receive.getRuntimeState()))
 
         while True:
             if self.on_poll is not None:
@@ -682,7 +710,7 @@ class UrRtdeRobot(CommandGate, Robot):
             if not self.is_connected:
                 raise self._diagnose('moveL', None)
             try:
-                bits, reading, scaling, sealed, force = self._call('moveL state', read)
+                bits, reading, scaling, sealed, force, runtime = self._call('moveL state', read)
             except RobotTimeoutError as error:
                 if not self._links_up():
                     raise RobotConnectionError(f'moveL: the connection to {cfg.ip} was '
@@ -691,6 +719,10 @@ class UrRtdeRobot(CommandGate, Robot):
             safety = safety_error('moveL', bits)
             if safety is not None:
                 raise safety  # the controller has stopped the arm itself
+            if runtime == _RUNTIME_STOPPED:
+                raise RobotError('moveL: the control script stopped during the move (the '
+                                 "ur_rtde watchdog starved, or the pendant's stop); the arm "
+                                 'was stopped by the controller; reconnect')
             if self._stop_requested.is_set():
                 self._stop_after('moveL', MotionStoppedError('moveL: stopped on request'))
             if self._watching_vacuum and sealed is False:
@@ -794,4 +826,29 @@ class UrRtdeRobot(CommandGate, Robot):
         if self.dry_run:
             self._withheld('stop')
             return
+        if self._safety_holds_arm():
+            # The safety system has stopped the arm; a safeguard stop only pauses the
+            # program, which would resume the interrupted move once the safeguard closes, and
+            # a paused script reads no stopL. The dashboard's stop ends the program instead
+            # (the next connect uploads it again).
+            self._script_stopped = True  # reconnect (a fresh script) before moving again
+            answer = self._call('dashboard stop', dashboard_command, self.config.ip, 'stop',
+                                self.config.io_timeout_s, timeout_s=self.config.io_timeout_s
+                                + 0.5)
+            if not answer.lower().startswith('stopped'):
+                raise RobotError(f'dashboard stop: {answer!r}')
+            return
         self._control_call('stopL', 'stopL', self.config.stop_accel_m_s2)
+
+    def _safety_holds_arm(self) -> bool:
+        """True when a stopping safety-status bit is set (False when unreadable: stopL is
+        tried then)."""
+        receive = self._receive
+        if receive is None or self._broken:
+            return False
+        try:
+            bits = int(self._bounded('getSafetyStatusBits', receive.getSafetyStatusBits,
+                                     timeout_s=self.config.io_timeout_s))
+        except Exception:
+            return False
+        return safety_error('stop', bits) is not None

@@ -1,0 +1,148 @@
+"""
+The cell as the real ur_rtde client meets it, through make_robot's worker process and the
+emulator (issue 14, findings 2, 3 and 5): a TCP or payload other than the configuration's is
+refused at connect (or set, when asked); a controller that stalls after answering the port
+probe fails the connect in bounded time; a safeguard stop mid-pick is its typed error, with
+suction off, and the arm does not resume the interrupted move when the safeguard closes; a
+worker frozen mid-move starves ur_rtde's watchdog, which stops the arm.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+
+import pytest
+from helpers import running_emulator
+from test_robot_faults import APPROACH_CAM, POINT_CAM, _setup
+
+from moransac_core.robot import (
+    CellSetupError,
+    PickController,
+    RobotTimeoutError,
+    SafeguardStopError,
+    make_robot,
+)
+from moransac_core.robot.emulator.process import EmulatorProcess
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope='module')
+def emulator() -> Iterator[EmulatorProcess]:
+    with running_emulator(time_scale=1.0) as process:  # real time: the watchdog's clock
+        yield process
+
+
+def _robot(emulator: EmulatorProcess, **driver: object):
+    emulator.call('reset')
+    setup = _setup()
+    setup = replace(setup, driver=replace(setup.driver, **driver))
+    return setup, make_robot(setup)
+
+
+def test_a_tcp_other_than_the_configured_one_is_refused_or_set(
+        emulator: EmulatorProcess) -> None:
+    expected = (0.0, 0.0, 0.20, 0.0, 0.0, 0.0)  # the config says 20 cm, the pendant 15 cm
+    _, robot = _robot(emulator, tcp_offset=expected)
+    with pytest.raises(CellSetupError, match=r'has the TCP \[0\.0, 0\.0, 0\.15'):
+        robot.connect()
+    assert not robot.is_connected
+    assert not any(name == 'movel' for name, _, _ in emulator.get('commands'))
+    _, robot = _robot(emulator, tcp_offset=expected, cell_check='set', payload_kg=0.8)
+    robot.connect()
+    try:
+        assert emulator.get('tcp_offset') == pytest.approx(list(expected))
+        assert emulator.get('payload')[0] == pytest.approx(0.8)
+    finally:
+        robot.close()
+    _, robot = _robot(emulator, payload_kg=1.5)
+    with pytest.raises(CellSetupError, match=r'payload of 0\.500 kg'):
+        robot.connect()
+
+
+def test_a_controller_that_stalls_after_the_probe_fails_the_connect_in_bounded_time(
+        emulator: EmulatorProcess) -> None:
+    setup, robot = _robot(emulator)
+    emulator.call('stall_after_probe', True)
+    start = time.monotonic()
+    try:
+        with pytest.raises(RobotTimeoutError, match='no answer'):
+            robot.connect()
+        # Each attempt: one constructor's bound, the retry delay, the worker's slack.
+        driver = setup.driver
+        bound = (1 + driver.connect_retries) * (driver.connect_timeout_s + driver.retry_delay_s
+                                                + 2.0) + 5.0
+        assert time.monotonic() - start < bound
+    finally:
+        emulator.call('stall_after_probe', False)
+        robot.close()
+    robot.connect()  # the controller answers again: a fresh worker connects
+    robot.close()
+
+
+def test_a_safeguard_stop_mid_lift_stops_the_pick_and_the_arm_stays_stopped(
+        emulator: EmulatorProcess) -> None:
+    setup, robot = _robot(emulator)
+    robot.connect()
+    try:
+        emulator.call('fault_on_move', 3, 0.5, 'safeguard_stop')  # the lift, object held
+        outcome = PickController(robot, setup).pick(POINT_CAM, APPROACH_CAM, robot.tcp_pose())
+        assert not outcome.ok and outcome.stage == 'lift', outcome.reason
+        assert isinstance(outcome.error, SafeguardStopError), outcome.reason
+        assert outcome.released and not emulator.get('suction_on'), outcome.reason
+        stopped = emulator.get('tcp_pose')
+        # The light curtain closes again (no reset input: the controller resumes the
+        # program). The interrupted lift must not go on by itself.
+        emulator.call('set_safeguard_stop', False)
+        time.sleep(1.5)
+        assert not emulator.get('moving')
+        assert emulator.get('tcp_pose') == pytest.approx(stopped, abs=1e-3)
+    finally:
+        robot.close()
+
+
+def test_a_worker_frozen_mid_move_starves_the_watchdog_and_the_arm_stops(
+        emulator: EmulatorProcess) -> None:
+    _, robot = _robot(emulator, move_timeout_margin_s=30.0)
+    robot.connect()
+    outcome: dict[str, BaseException] = {}
+    start_pose = robot.tcp_pose()
+    target = [0.45, 0.15, 0.30, *start_pose[3:]]
+
+    def move() -> None:
+        try:
+            robot.move_linear(target, 0.05, 0.5)  # about 3.5 s
+        except BaseException as error:
+            outcome['error'] = error
+
+    mover = threading.Thread(target=move)
+    mover.start()
+    try:
+        assert _wait(lambda: emulator.get('moving'), 5.0)
+        os.kill(robot.pid, signal.SIGSTOP)  # frozen: no more kicks, nobody to send stopL
+        try:
+            # The 2 Hz watchdog allows 0.5 s; the arm then brakes to rest, short of the target.
+            assert _wait(lambda: not emulator.get('moving'), 2.0)
+            assert any(name == 'watchdog_stop' for name, _, _ in emulator.get('commands'))
+            assert not emulator.get('program_running')
+            assert emulator.get('tcp_pose')[1] < target[1] - 0.05
+        finally:
+            os.kill(robot.pid, signal.SIGCONT)
+        mover.join(30.0)
+        assert 'error' in outcome  # the move did not arrive, and said so
+    finally:
+        robot.close()
+
+
+def _wait(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return False
