@@ -5,9 +5,11 @@ Check a live UR5 before letting moransac move it; not part of the test suite.
 Without ``--enable-motion`` it only reads: it connects the receive interface (nothing that
 moves or switches an output is even constructed), prints the TCP pose, whether it lies inside
 the safety envelope of ``config/robot.yaml``, the vacuum input, the safety status and the
-hand-eye state. With ``--enable-motion`` it also moves the TCP ``--up-m`` straight up and back
-at ``--speed-m-s`` and pulses the suction output for ``--pulse-s``, reading the vacuum input
-while it is on; suction is switched off whatever happens.
+hand-eye state. With ``--enable-motion`` it also opens the control interface, which checks
+the controller's TCP offset and payload against the config (``robot.cell_check``), moves the
+TCP ``--up-m`` straight up and back at ``--speed-m-s`` and pulses the suction output for
+``--pulse-s``, reading the vacuum input while it is on; suction is switched off whatever
+happens.
 
     python3 scripts/ur5_hardware_check.py --ip 192.168.1.10
     python3 scripts/ur5_hardware_check.py --ip 192.168.1.10 --enable-motion
@@ -71,6 +73,14 @@ def main(argv: list[str] | None = None) -> int:
         mode = 'motion ENABLED' if args.enable_motion else 'read only'
         print(f'connecting to {driver.ip} ({mode})')
         robot.connect()
+        if args.enable_motion:  # the control interface is open: connect checked the cell
+            print(f"cell ({driver.cell_check}): the controller's TCP and payload match "
+                  f'robot.tcp_offset {list(driver.tcp_offset)} and robot.payload_kg '
+                  f'{driver.payload_kg}; watchdog {driver.watchdog_hz} Hz'
+                  if driver.cell_check != 'off' else 'cell: not checked (cell_check off)')
+        else:
+            print('cell: the TCP offset and payload are checked when motion is enabled (the '
+                  'control interface reads them)')
         pose = robot.tcp_pose()
         print(f'TCP pose: {_fmt(pose)}')
         try:
