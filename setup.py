@@ -11,7 +11,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = 'moransac_ros'
-NODES = ('segmenter', 'grasp_planner', 'replay')
+NODES = ('segmenter', 'grasp_planner', 'replay', 'calibrate_capture')
 
 setup(
     name=PACKAGE,

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-NODES = ('segmenter', 'grasp_planner', 'replay')
+NODES = ('segmenter', 'grasp_planner', 'replay', 'calibrate_capture')
 
 
 @pytest.fixture(scope='module')
@@ -62,6 +62,7 @@ STARTUP_FAILURES = {
     'segmenter': (['-p', 'method:=no-such-method'], "unknown method 'no-such-method'"),
     'grasp_planner': (['-p', 'target.max_tilt_deg:=120.0'], 'target.max_tilt_deg'),
     'replay': ([], 'no bag given'),
+    'calibrate_capture': ([], 'no views folder given'),
 }
 
 
