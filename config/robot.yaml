@@ -23,6 +23,7 @@ grasp_planner:
       suction_output: standard      # standard (DO 0-7) | tool (tool DO 0-1): the ejector
       suction_output_index: 0
       suction_active_high: true
+      blow_off_output_index: -1     # a blow-off valve on the ejector's bank, pulsed after suction off; -1: none
       vacuum_input: digital         # digital (input bits 0-7 std, 8-15 conf, 16-17 tool) | analog
       vacuum_input_index: 0
       vacuum_active_high: true      # analog: vacuum when the reading >= threshold
@@ -86,6 +87,8 @@ grasp_planner:
                                     # force: a TCP force change stops it | position: push_depth_m past
       contact_overtravel_m: 0.015   # vacuum/force: at most this far past the estimated surface
       contact_force_n: 15.0         # force: the change that means contact (CB3: estimated, noisy)
+      blow_off_s: 0.2               # the blow-off pulse, when robot.blow_off_output_index is wired
+      release_check: true           # after the release the vacuum must read no seal, else the pick fails
     hand_eye:
       # T_tcp_cam: maps points in the D435's colour optical frame (x right, y down, z forward)
       # into the TCP frame (the suction cup's tip). A placeholder for a wrist mount with the

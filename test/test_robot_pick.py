@@ -11,6 +11,7 @@ from moransac_core.robot import (
     PickConfig,
     PickController,
     ProtectiveStopError,
+    ReleaseError,
     RobotConnectionError,
     RobotSetup,
     RobotTimeoutError,
@@ -246,3 +247,29 @@ def test_pick_config_push_depth_zero_touches_the_surface() -> None:
     setup = replace(SETUP, pick=PickConfig(push_depth_m=0.0, contact='position'))
     plan = plan_pick(_cam([0.45, 0, 0.05]), DOWN_CAM, OBSERVE, setup)
     assert plan.waypoint('contact').pose[2] == pytest.approx(0.05)
+
+
+def test_an_object_that_stays_on_the_cup_after_the_release_is_reported() -> None:
+    # The cup keeps its seal after suction off (no vent valve): the object hangs on.
+    robot = _robot(stuck_after_release=True)
+    outcome = _pick(robot)
+    assert not outcome.ok and outcome.stage == 'release'
+    assert isinstance(outcome.error, ReleaseError) and 'hangs on the cup' in outcome.reason
+    assert not robot.suction_on
+    np.testing.assert_allclose(robot.pose, SETUP.pick.place_pose)  # stays for a person
+    # The clearer stops at it: a person must take the object off.
+    from moransac_core.robot.clearing import _arm_fault
+
+    assert _arm_fault(outcome)
+
+
+def test_a_blow_off_pulse_frees_the_cup_and_the_pick_completes() -> None:
+    setup = replace(SETUP, driver=replace(SETUP.driver, blow_off_output_index=1))
+    robot = _robot(stuck_after_release=True)
+    outcome = _pick(robot, setup=setup)
+    assert outcome.ok, outcome.reason
+    assert robot.commands[-4:] == ['suction', 'blow_off', 'blow_off', 'move_linear']
+    assert [args for name, args in robot.log if name == 'blow_off'] == [(True,), (False,)]
+    # Without the check the stuck object is not noticed: the check is what catches it.
+    unchecked = replace(SETUP, pick=replace(SETUP.pick, release_check=False))
+    assert _pick(_robot(stuck_after_release=True), setup=unchecked).ok

@@ -113,6 +113,9 @@ class RobotConfig:
         the ejector.
     suction_output_index : which output.
     suction_active_high : the output level that means suction on.
+    blow_off_output_index : the output, on the same bank as the ejector's, of a blow-off
+        valve pulsed after suction off so the object leaves the cup (``pick.blow_off_s``);
+        -1: none. Same active level as the ejector's.
     vacuum_input : ``'digital'`` (a bit of ``getActualDigitalInputBits``: 0-7 standard,
         8-15 configurable, 16-17 tool) or ``'analog'`` (standard analog input 0 or 1).
     vacuum_input_index : which bit or analog input.
@@ -159,6 +162,7 @@ class RobotConfig:
     suction_output: str = 'standard'
     suction_output_index: int = 0
     suction_active_high: bool = True
+    blow_off_output_index: int = -1
     vacuum_input: str = 'digital'
     vacuum_input_index: int = 0
     vacuum_active_high: bool = True
@@ -193,6 +197,10 @@ class RobotConfig:
         if not (is_int(self.suction_output_index) and 0 <= self.suction_output_index <= top):
             fail(self, 'suction_output_index', f'an int in [0, {top}] for a '
                  f'{self.suction_output} output')
+        if not (is_int(self.blow_off_output_index) and -1 <= self.blow_off_output_index <= top
+                and self.blow_off_output_index != self.suction_output_index):
+            fail(self, 'blow_off_output_index', f'-1 (none) or an int in [0, {top}] other '
+                 'than suction_output_index')
         _choice(self, 'vacuum_input', ('digital', 'analog'))
         top = 17 if self.vacuum_input == 'digital' else 1
         if not (is_int(self.vacuum_input_index) and 0 <= self.vacuum_input_index <= top):
@@ -329,6 +337,11 @@ class PickConfig:
         compression).
     contact_force_n : the force change that means contact (``'force'``); on a CB3 the TCP
         force is estimated from joint currents, with noise of several newtons.
+    blow_off_s : how long the blow-off valve (``robot.blow_off_output_index``) is pulsed
+        after suction off, when there is one.
+    release_check : after the release (``release_s``), the vacuum sensor must read no seal,
+        else the pick fails with ReleaseError (the object still hangs on the cup) and the arm
+        stays at the place pose for a person.
 
     """
 
@@ -350,6 +363,8 @@ class PickConfig:
     contact: str = 'vacuum'
     contact_overtravel_m: float = 0.015
     contact_force_n: float = 15.0
+    blow_off_s: float = 0.2
+    release_check: bool = True
 
     def __post_init__(self) -> None:
         _vector_field(self, 'observe_pose', 6)
@@ -374,6 +389,9 @@ class PickConfig:
             fail(self, 'contact_overtravel_m', f'a number in [push_depth_m '
                  f'({self.push_depth_m}), 0.1] m')
         _positive(self, 'contact_force_n', 500.0)
+        if not (is_number(self.blow_off_s) and 0 <= self.blow_off_s <= 5.0):
+            fail(self, 'blow_off_s', 'a number in [0, 5] s')
+        _flag(self, 'release_check')
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ __all__ = [
     'MotionStoppedError',
     'ProtectiveStopError',
     'RegistersInUseError',
+    'ReleaseError',
     'RobotConnectionError',
     'RobotError',
     'RobotTimeoutError',
@@ -75,6 +76,11 @@ class SafetyFaultError(ProtectiveStopError):
 
 class MotionStoppedError(RobotError):
     """A move was stopped on request (``request_stop``, the node's ``~/stop``); the arm stands."""
+
+
+class ReleaseError(RobotError):
+    """The object did not leave the cup: the vacuum still reads sealed after the release
+    (and the blow-off); it hangs on the cup until a person takes it off."""
 
 
 class VacuumError(RobotError):

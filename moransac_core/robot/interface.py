@@ -107,6 +107,13 @@ class Robot(ABC):
     def suction(self, on: bool) -> None:
         """Switch the suction ejector on or off."""
 
+    def blow_off(self, on: bool) -> None:
+        """
+        Switch the blow-off valve (``RobotConfig.blow_off_output_index``) on or off. A
+        backend without one raises RobotError.
+        """
+        raise RobotError(f'{type(self).__name__} has no blow-off output')
+
     @abstractmethod
     def vacuum_ok(self) -> bool:
         """True when the vacuum sensor reports a sealed cup."""

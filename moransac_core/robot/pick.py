@@ -19,7 +19,8 @@ waypoints in the base frame:
 and the sequence is: move pre_grasp, suction on (``contact: vacuum``, the default), move
 contact until the seal (or the force, or the waypoint), suction on (the other modes), wait
 for vacuum (``vacuum_timeout_s``), move lift, vacuum still there?, move place, vacuum still
-there?, suction off, wait ``release_s``, move observe. The tool's yaw keeps the capture
+there?, suction off, blow-off pulse (``blow_off_s``, when a valve is wired), wait
+``release_s``, no seal left? (``release_check``), move observe. The tool's yaw keeps the capture
 pose's x axis (least wrist rotation). Every waypoint, the start pose and every speed pass the
 safety envelope before the first command, or nothing is sent.
 
@@ -44,7 +45,7 @@ import numpy as np
 
 from moransac_core.robot.clearance import SceneCloud, check_clearance, obstacles_above_target
 from moransac_core.robot.config import RobotSetup
-from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
+from moransac_core.robot.errors import ReleaseError, RobotError, SafetyError, VacuumError
 from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import check_motion, check_path, check_pose
 from moransac_core.robot.transforms import (
@@ -290,6 +291,7 @@ class _Run:
         self.suction_maybe_on = False
         self.vacuum_seen = False
         self.contact_found: bool | None = None  # the approach stopped at a contact
+        self.blowing = False  # the blow-off valve may be open
 
     def _move(self, name: str) -> None:
         self.stage = name
@@ -343,7 +345,19 @@ class _Run:
             robot.watch_vacuum(False)
             robot.suction(False)
             self.suction_maybe_on = False
-            robot.clock.sleep(self.setup.pick.release_s)
+            if self.setup.driver.blow_off_output_index >= 0:
+                self.blowing = True
+                robot.blow_off(True)
+                robot.clock.sleep(pick.blow_off_s)
+                robot.blow_off(False)
+                self.blowing = False
+            robot.clock.sleep(pick.release_s)
+            # (A robot in dry run switched nothing: its sensor says nothing of the release.)
+            if pick.release_check and not getattr(robot, 'dry_run', False) and \
+                    robot.vacuum_ok():
+                raise ReleaseError('the vacuum still reads sealed after the release: the '
+                                   'object hangs on the cup; the arm stays at the place pose '
+                                   'for a person to take it off')
             self._move('observe')
         except RobotError as error:
             return self._abort(error)
@@ -364,6 +378,11 @@ class _Run:
             self.robot.watch_vacuum(False)
         except RobotError as failure:
             log.warning('watch_vacuum(False) after the abort: %s', failure)
+        if self.blowing:
+            try:
+                self.robot.blow_off(False)
+            except RobotError as failure:
+                notes.append(f'blow-off off failed ({failure})')
         released = not self.suction_maybe_on or self._release(notes)
         if isinstance(error, VacuumError) and self.setup.pick.retreat_on_vacuum_failure \
                 and released:

@@ -77,7 +77,7 @@ _SETTLE_PERIODS = 10  # UrRtdeRobot's wait, in RTDE periods, after a refused mov
 _ERRORS: dict[str, type[RobotError]] = {name: getattr(errors, name) for name in errors.__all__}
 #: What the parent may ask of the worker: ``name -> is it a property``.
 _OFFERED = {'connect': False, 'tcp_pose': False, 'move_linear': False,
-            'move_until_contact': False, 'suction': False,
+            'move_until_contact': False, 'suction': False, 'blow_off': False,
             'vacuum_ok': False, 'stop': False, 'is_connected': True, 'is_live': True,
             'watch_vacuum': False, 'clear_stop': False}
 
@@ -505,6 +505,13 @@ class ProcessRobot(CommandGate, Robot):
             self._withheld('suction', bool(on))
             return
         self._call('suction output', 'suction', bool(on))
+
+    def blow_off(self, on: bool) -> None:
+        """Switch the blow-off valve's output in the worker."""
+        if self.dry_run:
+            self._withheld('blow_off', bool(on))
+            return
+        self._call('blow-off output', 'blow_off', bool(on))
 
     def watch_vacuum(self, on: bool) -> None:
         """The worker's move watcher reads the vacuum sensor every poll while on."""

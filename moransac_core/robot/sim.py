@@ -80,6 +80,8 @@ class SimFaults:
         ``moveL`` returning false without a stop the code recognises).
     vacuum_never : the sensor never reports vacuum.
     vacuum_lost_after_s : vacuum is lost this long after it was reached.
+    stuck_after_release : the cup keeps its seal after suction off (no vent): the object
+        stays on until a blow-off pulse.
 
     """
 
@@ -92,6 +94,7 @@ class SimFaults:
     refuse_on_move: int | None = None
     vacuum_never: bool = False
     vacuum_lost_after_s: float | None = None
+    stuck_after_release: bool = False
 
 
 class SimRobot(Robot):
@@ -289,14 +292,22 @@ class SimRobot(Robot):
         was_on = self.suction_on
         self.suction_on = bool(on)
         if not on:
-            self._grip_at = None
+            if not (self.faults.stuck_after_release and self.vacuum_ok()):
+                self._grip_at = None
         elif not was_on:
             self._touch()
+
+    def blow_off(self, on: bool) -> None:
+        """See :meth:`Robot.blow_off`: a pulse frees a cup stuck after the release."""
+        self._record('blow_off', bool(on))
+        if on and not self.suction_on:
+            self._grip_at = None
 
     def vacuum_ok(self) -> bool:
         """See :meth:`Robot.vacuum_ok`."""
         self._link()
-        if not self.suction_on or self._grip_at is None:
+        stuck = self.faults.stuck_after_release and not self.suction_on
+        if self._grip_at is None or not (self.suction_on or stuck):
             return False
         since = self.clock.now() - self._grip_at
         lost_after = self.faults.vacuum_lost_after_s

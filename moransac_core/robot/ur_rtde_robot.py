@@ -779,36 +779,49 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def suction(self, on: bool) -> None:
         """Set the ejector's digital output (standard or tool) to the level meaning ``on``."""
-        cfg = self.config
         if self.dry_run:
             self._withheld('suction', bool(on))
             return
+        self._switch(self.config.suction_output_index, on, confirm=not on)
+
+    def blow_off(self, on: bool) -> None:
+        """Set the blow-off valve's output (``blow_off_output_index``, the ejector's bank)."""
+        cfg = self.config
+        if cfg.blow_off_output_index < 0:
+            raise RobotError('robot.blow_off_output_index is -1: no blow-off valve is wired')
+        if self.dry_run:
+            self._withheld('blow_off', bool(on))
+            return
+        self._switch(cfg.blow_off_output_index, on, confirm=True)
+
+    def _switch(self, index: int, on: bool, confirm: bool) -> None:
+        """Drive output ``index`` of the ejector's bank to the level meaning ``on``."""
+        cfg = self.config
         io = self._need('io')
         level = bool(on) == cfg.suction_active_high
         if cfg.suction_output == 'standard':
-            what, setter = f'setStandardDigitalOut({cfg.suction_output_index})', \
-                io.setStandardDigitalOut
+            what, setter = f'setStandardDigitalOut({index})', io.setStandardDigitalOut
         else:
-            what, setter = f'setToolDigitalOut({cfg.suction_output_index})', \
-                io.setToolDigitalOut
-        if self._call(what, setter, cfg.suction_output_index, level) is False:
+            what, setter = f'setToolDigitalOut({index})', io.setToolDigitalOut
+        if self._call(what, setter, index, level) is False:
             raise self._diagnose(what, None)
-        if not on:  # releasing is safety: see the output actually switch, or say so
-            self._confirm_output(what, setter, level)
+        if confirm:  # releasing is safety: see the output actually switch, or say so
+            self._confirm_output(what, setter, level, index)
 
-    def _confirm_output(self, what: str, setter: Callable[..., Any], level: bool) -> None:
+    def _confirm_output(self, what: str, setter: Callable[..., Any], level: bool,
+                        index: int) -> None:
         """
-        Wait until ``getActualDigitalOutputBits`` shows the ejector output at ``level``
+        Wait until ``getActualDigitalOutputBits`` shows output ``index`` at ``level``
         (``_SETTLE_PERIODS`` RTDE periods), sending it once more if not; RobotError if it
         still does not.
         """
         cfg = self.config
-        bit = cfg.suction_output_index + (16 if cfg.suction_output == 'tool' else 0)
+        bit = index + (16 if cfg.suction_output == 'tool' else 0)
         receive = self._need('receive')
         period = 1.0 / cfg.rtde_frequency_hz
         for attempt in range(2):
             if attempt:
-                self._call(what, setter, cfg.suction_output_index, level)
+                self._call(what, setter, index, level)
             deadline = time.monotonic() + _SETTLE_PERIODS * period
             while True:
                 bits = int(self._call('getActualDigitalOutputBits',
@@ -818,8 +831,9 @@ class UrRtdeRobot(CommandGate, Robot):
                 if time.monotonic() >= deadline:
                     break
                 time.sleep(period)
+        device = 'suction' if index == cfg.suction_output_index else 'the blow-off valve'
         raise RobotError(f'{what}: the output still reads {"high" if not level else "low"} '
-                         f'after two tries; suction may still be on')
+                         f'after two tries; {device} may still be on')
 
     def stop(self) -> None:
         """``stopL`` with ``stop_accel_m_s2``."""
