@@ -151,12 +151,9 @@ def probe_controller(ip: str, timeout_s: float, dashboard: bool = False) -> None
                 else:
                     reply = conn.recv(64)
                     ok = bool(reply)
-        except TimeoutError as error:
-            raise RobotTimeoutError(f'{name} port {ip}:{port}: no answer within '
-                                    f'{timeout_s:.3g} s (ur_rtde would hang here)') from error
         except OSError as error:
-            raise RobotConnectionError(f'{name} port {ip}:{port}: '
-                                       f'{error.strerror or error}') from error
+            raise _socket_error(f'{name} port {ip}:{port}', timeout_s, error,
+                                ' (ur_rtde would hang here)') from error
         if not ok:
             raise RobotConnectionError(f'{name} port {ip}:{port}: the controller closed the '
                                        'connection or answered something else')
@@ -175,12 +172,16 @@ def dashboard_command(ip: str, command: str, timeout_s: float) -> str:
             reader.readline()  # the greeting
             conn.sendall(command.encode() + b'\n')
             return reader.readline().decode(errors='replace').strip()
-    except TimeoutError as error:
-        raise RobotTimeoutError(f'dashboard {command!r} at {ip}: no answer within '
-                                f'{timeout_s:.3g} s') from error
     except OSError as error:
-        raise RobotConnectionError(f'dashboard {command!r} at {ip}: '
-                                   f'{error.strerror or error}') from error
+        raise _socket_error(f'dashboard {command!r} at {ip}', timeout_s, error) from error
+
+
+def _socket_error(what: str, timeout_s: float, error: OSError, hang_note: str = '',
+                  ) -> RobotConnectionError:
+    """The robot error of a failed socket exchange: a timeout, or a refused or lost link."""
+    if isinstance(error, TimeoutError):
+        return RobotTimeoutError(f'{what}: no answer within {timeout_s:.3g} s{hang_note}')
+    return RobotConnectionError(f'{what}: {error.strerror or error}')
 
 
 def rotation_angle(pose_a: np.ndarray, pose_b: np.ndarray) -> float:

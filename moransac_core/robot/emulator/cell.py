@@ -15,16 +15,16 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from moransac_core.robot.emulator.model import ControllerState, LinearMove
+from moransac_core.robot.emulator.host import EmulatorHost
+from moransac_core.robot.emulator.model import LinearMove
 from moransac_core.robot.emulator.motion import SpeedMove, pose_inv, pose_trans
 
 if TYPE_CHECKING:
-    from moransac_core.robot.emulator.server import EmulatorConfig
+    pass
 
 __all__ = [
     'CMD_GET_TCP_OFFSET',
@@ -61,18 +61,11 @@ CONTACT_RETURN_SPEED, CONTACT_RETURN_ACCEL = 0.25, 1.2
 GRAVITY = 9.81
 
 
-class CellMixin:
+class CellMixin(EmulatorHost):
     """TCP offset, payload, watchdog, contact and force."""
 
-    config: EmulatorConfig
-    state: ControllerState
-    lock: threading.RLock
-    commands: list[tuple[str, tuple, float]]
-    now: Callable[[], float]
     _int_offset: int
     _double_offset: int
-    _pending_done: bool
-    _after_rest: list[Callable[[float], None]]
     _signal_done: Callable[[], None]
     _stop_program: Callable[[float, float | None, str], None]
     set_protective_stop: Callable[[bool], None]

@@ -24,16 +24,15 @@ What a real CB3 (PolyScope 3.x) does, and what the emulator does alike:
 from __future__ import annotations
 
 import logging
-import threading
-from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from moransac_core.robot.emulator.model import ControllerState, LinearMove
+from moransac_core.robot.emulator.host import EmulatorHost
+from moransac_core.robot.emulator.model import LinearMove
 from moransac_core.robot.emulator.motion import SpeedMove
 from moransac_core.robot.emulator.safety import STOP_BITS, SafetyBit
 
 if TYPE_CHECKING:
-    from moransac_core.robot.emulator.server import EmulatorConfig
+    pass
 
 __all__ = ['FaultsMixin']
 
@@ -42,16 +41,9 @@ log = logging.getLogger(__name__)
 _CATEGORY_0_BITS = 1 << SafetyBit.VIOLATION | 1 << SafetyBit.FAULT
 
 
-class FaultsMixin:
+class FaultsMixin(EmulatorHost):
     """Safeguard and emergency stops, safety bits, a stall after the probe, frozen inputs."""
 
-    config: EmulatorConfig
-    state: ControllerState
-    lock: threading.RLock
-    commands: list[tuple[str, tuple, float]]
-    now: Callable[[], float]
-    _pending_done: bool
-    _after_rest: list[Callable[[float], None]]
 
     def _init_faults(self) -> None:
         self._resume_spec: tuple | None = None
