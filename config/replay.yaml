@@ -1,7 +1,8 @@
-# Parameters of the replay node; test_config_mirrors.py holds them equal to its defaults.
+# Parameters of the replay node, keyed `/**` so that a namespaced or renamed node still reads
+# them; test_config_mirrors.py holds them equal to its defaults.
 # `bag` is given on the command line (-p bag:=PATH) or by the launch file's bag argument;
 # `topics` (a string array, empty = all) is left out: an empty YAML list has no type.
-replay:
+/**:
   ros__parameters:
     rate: 1.0
     loop: false

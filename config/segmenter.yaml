@@ -1,7 +1,8 @@
-# Parameters of the segmenter node, keyed by node name. Values mirror the defaults the node
+# Parameters of the segmenter node, keyed `/**` so that a namespaced or renamed node
+# (-r __ns:=/robot1, -r __node:=...) still reads them. Values mirror the defaults the node
 # declares from moransac_core's config dataclasses (PipelineConfig, MergeConfig,
 # MORansacConfig); test_config_mirrors.py holds them equal. Topics are remapped, not set here.
-segmenter:
+/**:
   ros__parameters:
     method: mo-ransac
     model_path: ''
@@ -9,6 +10,8 @@ segmenter:
     runtime: auto
     precision: auto
     reliability: reliable
+    image_transport: raw
+    depth_image_transport: raw
     diagnostics_period_s: 1.0
     sync:
       tolerance_s: 0.0

@@ -52,12 +52,28 @@ class BagError(MoransacError):
 
 @dataclass(frozen=True)
 class RgbdTopics:
-    """The topics of an RGB-D camera; defaults are the RealSense driver's names on Jazzy."""
+    """
+    The topics of an RGB-D camera; defaults are the RealSense driver's names on Jazzy.
+
+    The defaults are fully qualified, as ``ros2 bag record`` stores them and as a
+    un-namespaced camera publishes them; :meth:`relative` gives the names a node subscribes
+    to, so that its namespace (``-r __ns:=/robot1``) and ``-r`` remaps apply.
+    """
 
     color: str = '/camera/camera/color/image_raw'
     depth: str = '/camera/camera/aligned_depth_to_color/image_raw'
     camera_info: str = '/camera/camera/color/camera_info'
     frame_id: str = 'camera_color_optical_frame'
+
+    def relative(self) -> RgbdTopics:
+        """The same names without the leading ``/`` (resolved in a node's namespace)."""
+        return RgbdTopics(self.color.lstrip('/'), self.depth.lstrip('/'),
+                          self.camera_info.lstrip('/'), self.frame_id)
+
+    def absolute(self) -> RgbdTopics:
+        """The same names with a leading ``/`` (as a bag records an un-namespaced camera)."""
+        return RgbdTopics(*(f'/{name.lstrip("/")}' for name in
+                            (self.color, self.depth, self.camera_info)), self.frame_id)
 
 
 @dataclass(frozen=True)
@@ -322,8 +338,10 @@ def write_rgbd_bag(
     Write ``frames`` as a RealSense-like bag, one frame every ``period_s``.
 
     Per frame, with one stamp: camera_info, colour (``rgb8``) and aligned depth (``16UC1``,
-    millimetres, 0 = invalid). Returns the number of frames written.
+    millimetres, 0 = invalid). Relative ``topics`` are recorded fully qualified, as
+    ``ros2 bag record`` does. Returns the number of frames written.
     """
+    topics = topics.absolute()
     count = 0
     with BagWriter(path, storage) as writer:
         for index, frame in enumerate(frames):

@@ -22,8 +22,10 @@ __all__ = [
     'ConversionError',
     'array_to_pointcloud2',
     'camera_info_to_intrinsics',
+    'camera_info_warnings',
     'depth_to_metres',
     'image_to_numpy',
+    'label_image',
     'labelled_cloud',
     'numpy_to_image',
     'pack_rgb',
@@ -46,6 +48,7 @@ IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
     '16UC1': (np.dtype(np.uint16), 1),
     'mono16': (np.dtype(np.uint16), 1),
     '32FC1': (np.dtype(np.float32), 1),
+    '32SC1': (np.dtype(np.int32), 1),
 }
 """Supported encodings: element dtype and channels."""
 
@@ -160,6 +163,29 @@ def depth_to_metres(msg: Image) -> np.ndarray:
     return depth
 
 
+def camera_info_warnings(msg: CameraInfo) -> list[str]:
+    """
+    What of ``msg`` the segmenter ignores, one line each (empty: nothing).
+
+    It back-projects with ``K`` alone, so non-zero distortion ``d`` (an unrectified image)
+    and a projection ``P`` whose left 3x3 differs from ``K`` or that has a translation (a
+    rectified or stereo-offset camera) are worth a warning. An all-zero ``P`` counts as unset.
+    """
+    warnings = []
+    d = np.asarray(msg.d, np.float64)
+    if d.size and (~np.isfinite(d) | (d != 0)).any():
+        warnings.append(f'camera_info has distortion {msg.distortion_model or "(no model)"} '
+                        f'd={np.round(d, 6).tolist()}: the images are used as if rectified '
+                        '(subscribe to a rectified stream)')
+    P, K = np.asarray(msg.p, np.float64), np.asarray(msg.k, np.float64)
+    if P.shape == (12,) and K.shape == (9,) and P.any():
+        P, K = P.reshape(3, 4), K.reshape(3, 3)
+        if not (np.allclose(P[:, :3], K, rtol=1e-6, atol=1e-9) and not P[:, 3].any()):
+            warnings.append(f'camera_info P {np.round(P, 3).tolist()} differs from K '
+                            f'{np.round(K, 3).tolist()}: the segmenter uses K')
+    return warnings
+
+
 def camera_info_to_intrinsics(msg: CameraInfo) -> np.ndarray:
     """Return the (3, 3) float64 intrinsics of ``msg``; ConversionError when unusable."""
     K = np.asarray(msg.k, np.float64)
@@ -242,13 +268,18 @@ def array_to_pointcloud2(points: np.ndarray, header: Header | None = None) -> Po
     Build a PointCloud2 of a structured array: (N,) unorganised, (H, W) organised.
 
     Fields keep the array's order and types (each an int/uint/float of 1-8 bytes, possibly
-    a fixed-length sub-array); the layout is packed little-endian.
+    a fixed-length sub-array); the layout is packed little-endian. ``is_dense`` is true when
+    every point is finite: its ``x, y, z`` (or, without those, every float field).
     """
     points = np.asarray(points)
     if points.dtype.names is None or points.ndim not in (1, 2):
         raise ConversionError(f'points must be a 1-D or 2-D structured array, got '
                               f'{points.dtype} with shape {points.shape}')
     fields, packed, offset = [], [], 0
+    names = points.dtype.names
+    checked = [n for n in ('x', 'y', 'z') if n in names] or [
+        n for n in names if points.dtype.fields[n][0].base.kind == 'f']
+    dense = all(bool(np.isfinite(points[n]).all()) for n in checked)
     for name in points.dtype.names:
         field_dtype = points.dtype.fields[name][0]
         base, shape = field_dtype.base.newbyteorder('<'), field_dtype.shape
@@ -267,7 +298,7 @@ def array_to_pointcloud2(points: np.ndarray, header: Header | None = None) -> Po
             layout[name] = points[name]
     msg = PointCloud2(header=header or Header(), height=height, width=width, fields=fields,
                       is_bigendian=False, point_step=offset, row_step=offset * width,
-                      is_dense=True)
+                      is_dense=dense)
     msg.data = _byte_array(layout)
     return msg
 
@@ -304,6 +335,21 @@ def labelled_cloud(xyz: np.ndarray, rgb: np.ndarray, labels: np.ndarray,
     points['rgb'] = pack_rgb(rgb)
     points['label'] = labels
     return array_to_pointcloud2(points, header)
+
+
+def label_image(labels: np.ndarray, header: Header | None = None) -> Image:
+    """
+    Build the label image of ``moransac/labels``: ``labels`` (H, W), ``32SC1``.
+
+    0 = unassigned or invalid depth, 1..M = the cluster's label in the cloud.
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 2 or not np.issubdtype(labels.dtype, np.integer):
+        raise ConversionError(f'labels must be an (H, W) integer array, got {labels.dtype} '
+                              f'{labels.shape}')
+    if labels.size and (labels.min() < 0 or labels.max() > np.iinfo(np.int32).max):
+        raise ConversionError('labels must lie in 0 .. 2**31 - 1')
+    return numpy_to_image(labels.astype(np.int32, copy=False), '32SC1', header=header)
 
 
 def rgbd_frame(color: Image, depth: Image, info: CameraInfo | None, name: str) -> Frame:

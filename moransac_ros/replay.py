@@ -5,6 +5,12 @@ Republishes the messages of a rosbag2 folder (sqlite3 or mcap) as recorded: raw 
 topic with its recorded type and QoS (reliable unless the recording says best-effort),
 spaced as recorded divided by ``rate``, optionally looping and publishing ``/clock``. Exits
 when done (status 0) unless looping; a missing or corrupt bag gives one error line and 1.
+
+Each topic is published under its recorded name made relative (``/camera/camera/color/...``
+goes out on ``camera/camera/color/...``), so a bag of an un-namespaced camera replays into
+the node's namespace (``-r __ns:=/robot1``) and ``-r`` remaps apply; the ROS-wide topics of
+:data:`GLOBAL_TOPICS` (``/tf``, ``/tf_static``, ...) stay absolute. The ``topics`` parameter
+names topics as recorded.
 """
 
 from __future__ import annotations
@@ -26,7 +32,18 @@ from moransac_ros.params import ParamSpec, declare_parameters
 from moransac_ros.qos import output_qos, replay_qos
 from moransac_ros.runner import run_node
 
+__all__ = ['GLOBAL_TOPICS', 'ReplayNode', 'main', 'message_class', 'publish_name',
+           'replay_specs']
+
 ACK_TIMEOUT_S = 5.0
+GLOBAL_TOPICS = frozenset({'/tf', '/tf_static', '/clock', '/diagnostics', '/rosout',
+                           '/parameter_events'})
+"""Recorded topics replayed under their absolute name: ROS-wide by convention."""
+
+
+def publish_name(recorded: str) -> str:
+    """The name a recorded topic is replayed on: relative, except :data:`GLOBAL_TOPICS`."""
+    return recorded if recorded in GLOBAL_TOPICS else recorded.lstrip('/')
 
 
 def replay_specs() -> list[ParamSpec]:
@@ -82,7 +99,7 @@ class ReplayNode(Node):
                 self.get_logger().warning(f'not replaying {name}: {exc}')
                 continue
             self._outputs[name] = self.create_publisher(
-                cls, name, replay_qos(topic.reliable, topic.transient_local))
+                cls, publish_name(name), replay_qos(topic.reliable, topic.transient_local))
         if not self._outputs:
             raise ConfigError(f'{self._reader.path}: nothing to replay')
         self._clock = (self.create_publisher(Clock, '/clock', output_qos(depth=10))

@@ -95,3 +95,15 @@ def test_truncated_storage_file_is_a_bag_error(tmp_path: Path, storage: str) -> 
 def test_unknown_storage_is_refused(tmp_path: Path) -> None:
     with pytest.raises(BagError, match='storage must be one of'):
         BagWriter(tmp_path / 'x', 'rosbag1')
+
+
+def test_relative_topics_are_recorded_fully_qualified(tmp_path: Path) -> None:
+    relative = RgbdTopics().relative()
+    assert relative.color == 'camera/camera/color/image_raw'
+    assert relative.frame_id == RgbdTopics().frame_id
+    assert relative.absolute() == RgbdTopics() == RgbdTopics().absolute()
+    write_rgbd_bag(tmp_path / 'bag', [analytic_frame(height=30, width=40)], topics=relative)
+    with open_bag(tmp_path / 'bag') as bag:
+        assert set(bag.topics) == {'/camera/camera/color/image_raw',
+                                   '/camera/camera/aligned_depth_to_color/image_raw',
+                                   '/camera/camera/color/camera_info'}

@@ -12,8 +12,10 @@ from moransac_ros.conversions import (
     ConversionError,
     array_to_pointcloud2,
     camera_info_to_intrinsics,
+    camera_info_warnings,
     depth_to_metres,
     image_to_numpy,
+    label_image,
     labelled_cloud,
     numpy_to_image,
     pack_rgb,
@@ -191,3 +193,46 @@ def test_rgbd_frame_checks_pairing(frame) -> None:
     info.width = 10
     with pytest.raises(ConversionError, match='camera_info is 10x'):
         rgbd_frame(color, depth, info, 'f')
+
+
+def test_label_image_is_32sc1_with_the_header() -> None:
+    labels = RNG.integers(0, 7, (4, 5)).astype(np.int64)
+    header = Header(frame_id='cam')
+    header.stamp.sec = 3
+    msg = label_image(labels, header)
+    assert msg.encoding == '32SC1' and (msg.height, msg.width, msg.step) == (4, 5, 20)
+    assert msg.header == header
+    back = image_to_numpy(msg)
+    assert back.dtype == np.int32 and np.array_equal(back, labels)
+    with pytest.raises(ConversionError):
+        label_image(np.full((2, 2), -1))
+    with pytest.raises(ConversionError):
+        label_image(np.zeros((2, 2), np.float32))
+
+
+def test_is_dense_only_without_nan_points() -> None:
+    xyz = RNG.random((5, 3)).astype(np.float32)
+    rgb = np.zeros((5, 3), np.uint8)
+    assert labelled_cloud(xyz, rgb, np.ones(5, np.uint32)).is_dense
+    xyz[2] = np.nan
+    assert not labelled_cloud(xyz, rgb, np.ones(5, np.uint32)).is_dense
+    values = np.zeros(3, [('intensity', '<f4')])
+    values['intensity'][1] = np.inf
+    assert not array_to_pointcloud2(values).is_dense
+
+
+def test_camera_info_warnings_for_distortion_and_a_p_unlike_k() -> None:
+    K = [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]
+    P = [600.0, 0.0, 320.0, 0.0, 0.0, 600.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    assert camera_info_warnings(CameraInfo(k=K, p=P, d=[0.0] * 5)) == []
+    assert camera_info_warnings(CameraInfo(k=K)) == []  # P unset
+    distorted = camera_info_warnings(CameraInfo(k=K, p=P, d=[0.1, 0, 0, 0, 0],
+                                                distortion_model='plumb_bob'))
+    assert len(distorted) == 1 and 'distortion plumb_bob' in distorted[0]
+    other = list(P)
+    other[0] = 590.0
+    shifted = list(P)
+    shifted[3] = -30.0  # a stereo baseline
+    for p in (other, shifted):
+        warnings = camera_info_warnings(CameraInfo(k=K, p=p))
+        assert len(warnings) == 1 and 'differs from K' in warnings[0]

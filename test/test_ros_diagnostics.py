@@ -1,9 +1,16 @@
-"""The segmenter's /diagnostics status: counts, window, latency, the WARN rule."""
+"""The segmenter's /diagnostics status: counts, window, latency, the WARN and ERROR rules."""
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from helpers import analytic_frame
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from moransac_ros.conversions import numpy_to_image
 from moransac_ros.diagnostics import (
     DROP_WARN_FRACTION,
     PipelineStats,
@@ -49,3 +56,87 @@ def test_warn_only_when_nearly_every_frame_is_dropped() -> None:
     failed = diagnostic_array(PipelineStats().snapshot(5, 4, 0, 0, 0, 0, failed=1), Header())
     assert failed.status[0].level == failed.status[0].ERROR
     assert _values(failed)['frames_failed'] == 1
+
+
+def test_rejections_of_the_recent_window_warn_then_error() -> None:
+    stats = PipelineStats(reject_window_s=10.0)
+    for _ in range(3):
+        stats.accepted()
+    stats.rejected('unsupported image encoding yuv422')
+    warn = diagnostic_array(stats.snapshot(4, 3, 0, 1, 0, 0), Header())
+    assert warn.status[0].level == DiagnosticStatus.WARN
+    assert '1 of 4 frames of the last 10 s rejected' in warn.status[0].message
+    assert warn.status[0].message.endswith('last: unsupported image encoding yuv422')
+    assert (_values(warn)['recent_frames'], _values(warn)['recent_rejected']) == (4, 1)
+    only_bad = PipelineStats(reject_window_s=10.0)
+    for reason in ('no camera_info received yet', 'depth 4x4 does not match colour 64x48'):
+        only_bad.rejected(reason)
+    error = diagnostic_array(only_bad.snapshot(2, 0, 0, 2, 0, 0), Header())
+    assert error.status[0].level == DiagnosticStatus.ERROR
+    assert error.status[0].message == ('all 2 frames of the last 10 s rejected; last: depth 4x4 '
+                                       'does not match colour 64x48')
+
+
+def test_rejections_age_out_of_the_window() -> None:
+    stats = PipelineStats(reject_window_s=0.2)
+    stats.rejected('bad')
+    time.sleep(0.3)
+    stats.accepted()
+    ok = diagnostic_array(stats.snapshot(2, 1, 0, 1, 0, 0), Header())
+    assert ok.status[0].level == DiagnosticStatus.OK
+    assert _values(ok)['recent_rejected'] == 0 and _values(ok)['frames_malformed'] == 1
+
+
+def _messages(frame) -> tuple[Image, Image, CameraInfo]:
+    color = numpy_to_image(frame.rgb, 'rgb8')
+    depth = numpy_to_image(np.round(frame.depth_m * 1000).astype(np.uint16), '16UC1')
+    info = CameraInfo(height=frame.shape[0], width=frame.shape[1],
+                      k=frame.K.reshape(-1).tolist())
+    return color, depth, info
+
+
+def _feed(node, stamp_s: int, color: Image, depth: Image, info: CameraInfo) -> None:
+    counts = node._counts
+    done = counts['malformed'] + counts['segmented']
+    for msg in (color, depth, info):
+        msg.header.stamp.sec = stamp_s
+    node._on_info(info)
+    node._on_color(color)
+    node._on_depth(depth)
+    deadline = time.monotonic() + 30
+    while counts['malformed'] + counts['segmented'] == done:
+        assert time.monotonic() < deadline, f'frame {stamp_s} never processed'
+        time.sleep(0.01)
+
+
+def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
+    import os
+
+    import rclpy
+
+    from moransac_ros.segmenter import SegmenterNode
+
+    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
+                     'pipeline.num_points:=4000', '-p', 'diagnostics_period_s:=0.0'],
+               domain_id=10 + (os.getpid() * 7 + 63) % 90)
+    node = SegmenterNode()
+    try:
+        frame = analytic_frame(48, 64)
+        for stamp in (1, 2, 3):
+            color, depth, info = _messages(frame)
+            color.encoding = 'yuv422'
+            _feed(node, stamp, color, depth, info)
+        status = node.diagnostics().status[0]
+        assert status.level == DiagnosticStatus.ERROR, status.message
+        assert 'all 3 frames of the last 10 s rejected' in status.message
+        assert status.message.endswith("colour image must be rgb8 or bgr8, got 'yuv422'")
+        values = {kv.key: float(kv.value) for kv in status.values}
+        assert (values['frames_malformed'], values['recent_rejected']) == (3, 3)
+        _feed(node, 4, *_messages(frame))
+        status = node.diagnostics().status[0]
+        assert status.level == DiagnosticStatus.WARN, status.message
+        assert '3 of 4 frames of the last 10 s rejected' in status.message
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()

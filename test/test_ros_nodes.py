@@ -31,7 +31,7 @@ from moransac_core.bag import (
     write_rgbd_bag,
 )
 from moransac_core.visualize import label_colors
-from moransac_ros.conversions import pointcloud2_to_array, stamp_to_ns
+from moransac_ros.conversions import image_to_numpy, pointcloud2_to_array, stamp_to_ns
 from moransac_ros.harness import NodeProcess, Probe
 
 TOPICS = RgbdTopics()
@@ -89,8 +89,8 @@ def pipeline_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
     good = _write_pipeline_bag(folder / 'bag')
     domain = _domain_id()
     topics = {'/moransac/clusters': PointCloud2, '/moransac/planes': MarkerArray,
-              '/moransac/grasp_pose': PoseStamped, '/moransac/grasp_marker': Marker,
-              '/diagnostics': DiagnosticArray}
+              '/moransac/labels': Image, '/moransac/grasp_pose': PoseStamped,
+              '/moransac/grasp_marker': Marker, '/diagnostics': DiagnosticArray}
     with Probe(topics, domain) as probe:
         segmenter = NodeProcess('segmenter', domain, log_dir=folder,
                                 params={**SEGMENTER, 'diagnostics_period_s': 0.25})
@@ -109,6 +109,7 @@ def pipeline_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
             alive = segmenter.alive()
         finally:
             statuses = (segmenter.stop(), planner.stop())
+        probe.spin_for(1.0)  # the DELETEALL the segmenter sends as it closes
         return {'good': good, 'received': probe.received, 'replay_status': replay_status,
                 'replay_log': replay.log, 'segmenter_log': segmenter.log, 'alive': alive,
                 'statuses': statuses, 'frame': analytic_frame()}
@@ -140,7 +141,7 @@ def test_one_labelled_cloud_per_good_frame(pipeline_run: dict) -> None:
 
 def test_markers_per_cluster_with_label_colours(pipeline_run: dict) -> None:
     clouds = [r.msg for r in pipeline_run['received']['/moransac/clusters']]
-    arrays = [r.msg for r in pipeline_run['received']['/moransac/planes']]
+    arrays = [r.msg for r in pipeline_run['received']['/moransac/planes']][:len(clouds)]
     assert len(arrays) == len(clouds)
     for cloud, markers in zip(clouds, arrays, strict=True):
         assert markers.markers[0].action == Marker.DELETEALL
@@ -158,6 +159,15 @@ def test_markers_per_cluster_with_label_colours(pipeline_run: dict) -> None:
                 assert np.allclose([marker.color.r, marker.color.g, marker.color.b],
                                    table[marker.id] / 255.0)
         assert {m.text for m in markers.markers if m.ns == 'id'} == {str(c) for c in clusters}
+
+
+def test_markers_cleared_on_shutdown(pipeline_run: dict) -> None:
+    clouds = pipeline_run['received']['/moransac/clusters']
+    arrays = [r.msg for r in pipeline_run['received']['/moransac/planes']]
+    assert len(arrays) == len(clouds) + 1
+    last = arrays[-1].markers
+    assert len(last) == 1 and last[0].action == Marker.DELETEALL
+    assert last[0].header.frame_id == TOPICS.frame_id
 
 
 def test_grasp_pose_on_the_highest_box_in_the_camera_frame(pipeline_run: dict) -> None:
@@ -192,8 +202,10 @@ def test_segmenter_survives_malformed_messages(pipeline_run: dict) -> None:
 
 
 def test_diagnostics_count_the_frames(pipeline_run: dict) -> None:
-    statuses = [r.msg.status[0] for r in pipeline_run['received']['/diagnostics']]
-    assert statuses and all(s.name == 'moransac: segmenter' for s in statuses)
+    # The grasp planner reports on /diagnostics too: the segmenter's statuses by name.
+    statuses = [s for r in pipeline_run['received']['/diagnostics'] for s in r.msg.status
+                if s.name == 'moransac: segmenter']
+    assert statuses
     last = {kv.key: float(kv.value) for kv in statuses[-1].values}
     assert (last['frames_paired'], last['frames_segmented'], last['frames_malformed']) == (
         7, 4, 3)
@@ -201,7 +213,28 @@ def test_diagnostics_count_the_frames(pipeline_run: dict) -> None:
     assert 0 < last['rss_mb'] < 8000
     assert max(float(next(kv.value for kv in s.values if kv.key == 'latency_ms_median'))
                for s in statuses) > 0
-    assert all(s.level == DiagnosticStatus.OK for s in statuses)
+    # 3 of the 7 frames were malformed, all within the 10 s window: WARN with the last reason
+    # (ERROR only while the first frame, before any camera_info, was the only one).
+    assert statuses[-1].level == DiagnosticStatus.WARN, statuses[-1].message
+    assert statuses[-1].message.startswith('3 of 7 frames of the last 10 s rejected; last: ')
+    assert 'does not match colour' in statuses[-1].message
+    assert (last['recent_frames'], last['recent_rejected']) == (7, 3)
+    errors = [s.message for s in statuses if s.level == DiagnosticStatus.ERROR]
+    assert all(m.startswith('all 1 frames') and 'no camera_info' in m for m in errors), errors
+
+
+def test_label_image_matches_the_cloud(pipeline_run: dict) -> None:
+    clouds = [r.msg for r in pipeline_run['received']['/moransac/clusters']]
+    images = [r.msg for r in pipeline_run['received']['/moransac/labels']]
+    assert [m.header.stamp for m in images] == [c.header.stamp for c in clouds]
+    frame = pipeline_run['frame']
+    valid = np.flatnonzero(frame.depth_m.reshape(-1) > 0)  # the cloud's points, in this order
+    for image, cloud in zip(images, clouds, strict=True):
+        assert image.encoding == '32SC1' and image.header.frame_id == TOPICS.frame_id
+        assert (image.height, image.width) == frame.shape
+        labels = image_to_numpy(image).reshape(-1)
+        assert np.array_equal(labels[valid], pointcloud2_to_array(cloud)['label'])
+        assert np.all(np.delete(labels, valid) == 0)  # invalid depth: 0
 
 
 def test_replay_options_on_an_mcap_bag(tmp_path: Path) -> None:
