@@ -6,12 +6,40 @@ setup.cfg's script dirs) both get the node executables under ``lib/moransac_ros/
 shipped as data files, small launchers that run the node module with the prefix's Python.
 """
 
+import os
+import shlex
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 PACKAGE = 'moransac_ros'
 NODES = ('segmenter', 'grasp_planner', 'replay', 'calibrate_capture')
+
+
+class InstallWithInterpreter(install):
+    """
+    ``install`` that writes the interpreter running it into each installed node launcher
+    (``installed=python3`` becomes its absolute path), so that under colcon a ``python3``
+    first on PATH at run time (an activated environment) does not change the interpreter.
+    The file is rewritten, not edited in place: a symlink install keeps the source intact.
+    """
+
+    def run(self) -> None:
+        super().run()
+        for path in self.get_outputs():
+            if os.path.basename(path) in NODES and os.path.dirname(path).endswith(
+                    os.path.join('lib', PACKAGE)):
+                with open(path, encoding='utf-8') as source:
+                    text = source.read()
+                fixed = text.replace('installed=python3\n',
+                                     f'installed={shlex.quote(sys.executable)}\n', 1)
+                if fixed != text:
+                    os.unlink(path)
+                    with open(path, 'w', encoding='utf-8') as target:
+                        target.write(fixed)
+                    os.chmod(path, 0o755)
 
 setup(
     name=PACKAGE,
@@ -37,4 +65,5 @@ setup(
     description='Multi-Object RANSAC plane clustering and suction grasping (ROS 2 Jazzy)',
     license='Apache-2.0',
     entry_points={'console_scripts': ['moransac = moransac_core.cli:main']},
+    cmdclass={'install': InstallWithInterpreter},
 )

@@ -3,7 +3,7 @@
 # the TF frame ids, see docs/UR5_LIVE.md "Frames and TF") defaults; the robot cell (dry_run,
 # robot.*, safety.*, pick.*, hand_eye.*) is in config/robot.yaml, passed as a second --params-file.
 # test_config_mirrors.py holds them equal.
-grasp_planner:
+/**:
   ros__parameters:
     target:
       strategy: highest_centroid

@@ -5,7 +5,7 @@
 # them equal). Poses are UR pose vectors [x, y, z, rx, ry, rz] of the TCP in the robot base
 # frame: metres and a rotation vector in radians; [pi, 0, 0] points the tool straight down.
 # See docs/UR5_LIVE.md.
-grasp_planner:
+/**:
   ros__parameters:
     dry_run: true                 # false, on purpose, to let the arm move and outputs switch
     robot:

@@ -15,10 +15,12 @@ best-effort) and keeps the newest of each with the time it arrived.
 
 The robot is the grasp planner's, built the same way (:func:`setup_from_params`,
 :func:`make_robot`) from the same parameters (``dry_run``, ``robot.*``, ``safety.*``,
-``pick.*``, ``hand_eye.*``). Their defaults come from the robot YAML: ``robot_config``, else
-the last ``--params-file`` with a ``grasp_planner`` section (``config/robot.yaml`` is keyed
-by the grasp planner's name, which ROS would not apply to this node), else
-:class:`RobotSetup`'s; ``-p`` overrides each one.
+``pick.*``, ``hand_eye.*``). ``config/robot.yaml`` is keyed ``/**``, so ROS applies it to
+this node as to the grasp planner (``--params-file config/robot.yaml``; a later ``-p``
+overrides it, an earlier one does not: put the file first). Their defaults come from the
+robot YAML too: ``robot_config``, else the last ``--params-file`` with a robot section
+(``/**`` or, in older files, ``grasp_planner``, holding a robot group), else
+:class:`RobotSetup`'s.
 
 The poses: ``poses_file`` (a YAML list of ``[x, y, z, rx, ry, rz]``, or ``poses:`` holding
 one, as ``moransac calibrate poses`` and this tool's dry run print), else
@@ -144,9 +146,9 @@ def calibrate_capture_specs(robot: RobotSetup | None = None) -> list[ParamSpec]:
         ParamSpec('reliability', 'reliable', 'Reliability of the camera subscriptions '
                   '(qos_overrides.<topic>.subscription.* take precedence).',
                   choices=tuple(RELIABILITY), read_only=True),
-        ParamSpec('robot_config', '', 'Robot YAML (grasp_planner: {ros__parameters: ...}) '
-                  'whose values are the defaults of dry_run, robot.*, safety.*, pick.* and '
-                  'hand_eye.*; empty: the last --params-file with a grasp_planner section.',
+        ParamSpec('robot_config', '', 'Robot YAML (/**: {ros__parameters: ...}) whose '
+                  'values are the defaults of dry_run, robot.*, safety.*, pick.* and '
+                  'hand_eye.*; empty: the last --params-file that is a robot YAML.',
                   read_only=True),
         *board,
         *_robot_specs(robot if robot is not None else RobotSetup()),
@@ -178,8 +180,8 @@ def _robot_specs(setup: RobotSetup) -> list[ParamSpec]:
 
 def robot_params_file(argv: Sequence[str]) -> str | None:
     """
-    The last ``--params-file`` of ``argv``'s ``--ros-args`` whose YAML has a ``grasp_planner``
-    section (the robot YAML), or None.
+    The last ``--params-file`` of ``argv``'s ``--ros-args`` that is a robot YAML (a ``/**``
+    or ``grasp_planner`` section whose parameters hold ``dry_run`` or a robot group), or None.
     """
     from moransac_core.io.yaml_files import read_yaml
 
@@ -192,9 +194,21 @@ def robot_params_file(argv: Sequence[str]) -> str | None:
         elif ros and token == '--params-file':
             path = next(tokens, '')
             values = read_yaml(path, 'a --params-file') if path else None
-            if isinstance(values, dict) and 'grasp_planner' in values:
+            if _is_robot_yaml(values):
                 found = path
     return found
+
+
+def _is_robot_yaml(values: object) -> bool:
+    """Whether a parameter file's YAML is a robot config (what :func:`load_robot_config` reads)."""
+    if not isinstance(values, dict):
+        return False
+    for key in ('/**', 'grasp_planner'):
+        section = values.get(key)
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
+        if isinstance(params, dict) and set(params) & {'dry_run', *ROBOT_GROUPS}:
+            return True
+    return False
 
 
 def load_poses_file(path: str | Path) -> np.ndarray:

@@ -2,11 +2,13 @@
 The ``grasp_planner`` node (``ros2 run moransac_ros grasp_planner``): plane clusters in, a
 suction pose out, and picks on a UR5 (or the simulated arm) on request.
 
-Topics: subscribes to ``/moransac/clusters``; publishes, for every cloud with a target,
-``/moransac/grasp_pose`` (PoseStamped in the cloud's frame and stamp; z axis = approach
-direction, into the surface) and ``/moransac/grasp_marker`` (an arrow along the approach),
-and ``/moransac/grasp_state`` (std_msgs/String, one JSON object per change: state, detail,
-picks, failures).
+Topics (relative names, so a namespace applies: ``moransac/clusters`` is
+``/moransac/clusters`` without one and ``/robot1/moransac/clusters`` under ``-r
+__ns:=/robot1``): subscribes to ``moransac/clusters``; publishes, for every cloud with a
+target, ``moransac/grasp_pose`` (PoseStamped in the cloud's frame and stamp; z axis = approach
+direction, into the surface) and ``moransac/grasp_marker`` (an arrow along the approach),
+and ``moransac/grasp_state`` (std_msgs/String, one JSON object per change: state, detail,
+picks, failures). ``/tf``, ``/tf_static`` and ``/diagnostics`` stay absolute.
 
 Frames (``frames.*``, :class:`moransac_core.robot.frames.FramesConfig`): with each target, when
 the TCP pose the cloud was captured at is known (the arm at rest, the cloud arrived
@@ -41,6 +43,14 @@ left ON, since an object dropped over the clutter from wherever the arm stopped 
 one held, and an error says so and how to release it (``~/release`` before shutting down, or
 the pendant). ``~/release`` always switches suction off, wherever the arm is. Never in dry run.
 
+Diagnostics: every second a DiagnosticArray on ``/diagnostics`` (one status,
+``moransac: grasp_planner``; :func:`planner_diagnostics`): the robot link (connected, backend,
+dry run), the last pick's outcome, suction as known (a release pending after a pick that
+could not switch it off) and whether a clearing runs. ERROR when the robot is not connected
+outside a dry run or suction may still be on, WARN after a failed pick, else OK. The link is
+read in the motion group (a backend serialises its calls), so during a move it is the last
+reading, and says so.
+
 The robot: ``robot.backend`` (``sim`` or ``ur_rtde``), ``robot.ip`` and the other
 ``robot.*`` wiring, ``safety.*`` (workspace box, caps), ``pick.*`` (poses, speeds),
 ``hand_eye.*`` (``T_tcp_cam``); ``dry_run`` (default true) plans and checks every pick but
@@ -54,10 +64,11 @@ import json
 import sys
 import threading
 import time
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -115,14 +126,19 @@ from moransac_ros.tf_frames import (
     transform_msg,
 )
 
-__all__ = ['MARKER_TOPIC', 'POSE_BASE_TOPIC', 'POSE_TOPIC', 'STATE_TOPIC', 'WAYPOINTS_TOPIC',
-           'GraspPlannerNode', 'grasp_planner_specs', 'main', 'setup_from_params']
+__all__ = ['DIAGNOSTICS_PERIOD_S', 'DIAGNOSTICS_TOPIC', 'MARKER_TOPIC', 'POSE_BASE_TOPIC',
+           'POSE_TOPIC', 'STATE_TOPIC', 'WAYPOINTS_TOPIC', 'GraspPlannerNode', 'PlannerHealth',
+           'grasp_planner_specs', 'main', 'planner_diagnostics', 'setup_from_params']
 
-POSE_TOPIC = '/moransac/grasp_pose'
-MARKER_TOPIC = '/moransac/grasp_marker'
-STATE_TOPIC = '/moransac/grasp_state'
-POSE_BASE_TOPIC = 'moransac/grasp_pose_base'  # relative: a namespace applies
+# Relative names: ``/moransac/...`` without a namespace, ``/robot1/moransac/...`` under
+# ``-r __ns:=/robot1``; remappable either way. TF and diagnostics stay absolute.
+POSE_TOPIC = 'moransac/grasp_pose'
+MARKER_TOPIC = 'moransac/grasp_marker'
+STATE_TOPIC = 'moransac/grasp_state'
+POSE_BASE_TOPIC = 'moransac/grasp_pose_base'
 WAYPOINTS_TOPIC = 'moransac/grasp_waypoints'
+DIAGNOSTICS_TOPIC = '/diagnostics'  # absolute, as diagnostic aggregators expect
+DIAGNOSTICS_PERIOD_S = 1.0
 LOG_PERIOD_S = 5.0
 RELEASE_RETRY_S = 2.0
 TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90.0),
@@ -165,6 +181,76 @@ def setup_from_params(values: dict) -> RobotSetup:
                       dataclass_from_params('hand_eye', HandEye, values))
 
 
+@dataclass(frozen=True)
+class PlannerHealth:
+    """
+    What the grasp planner's ``/diagnostics`` status reports.
+
+    Attributes
+    ----------
+    connected : the robot link as last read (True: every link up).
+    backend : ``robot.backend``.
+    dry_run : nothing moves and no output switches.
+    release_pending : a pick could not switch suction off (a lost link): it may still be on.
+    clearing : a ``~/clear_table`` runs.
+    moving : a pick, clearing or move holds the arm (the link reading is from before it).
+    last_pick_ok : the last pick's (or clearing attempt's) result; None before the first.
+    last_pick : what it answered.
+    picks, failures : attempts since start that succeeded and failed.
+
+    """
+
+    connected: bool
+    backend: str
+    dry_run: bool
+    release_pending: bool = False
+    clearing: bool = False
+    moving: bool = False
+    last_pick_ok: bool | None = None
+    last_pick: str = ''
+    picks: int = 0
+    failures: int = 0
+
+
+def planner_diagnostics(health: PlannerHealth, header: Header,
+                        name: str = 'moransac: grasp_planner',
+                        hardware_id: str = 'grasp_planner') -> DiagnosticArray:
+    """
+    One status of the grasp planner's health.
+
+    ERROR when suction may still be on (a release pending) or the robot is not connected
+    outside a dry run; WARN after a failed pick (or with no link in a dry run, which plans
+    from the arm's pose); else OK.
+    """
+    h = health
+    suction = 'may be on: release pending (retried every 2 s; ~/release)' if \
+        h.release_pending else 'off, as known'
+    link = 'connected' if h.connected else 'not connected'
+    if h.release_pending:
+        level, message = DiagnosticStatus.ERROR, f'suction {suction}'
+    elif not h.connected and not h.dry_run:
+        level, message = DiagnosticStatus.ERROR, f'robot ({h.backend}) not connected'
+    elif h.last_pick_ok is False:
+        level, message = DiagnosticStatus.WARN, f'last pick failed: {h.last_pick}'
+    elif not h.connected:
+        level, message = DiagnosticStatus.WARN, f'dry run: robot ({h.backend}) not connected'
+    else:
+        activity = 'clearing the table' if h.clearing else 'moving' if h.moving else 'idle'
+        mode = 'dry run' if h.dry_run else 'motion enabled'
+        level, message = DiagnosticStatus.OK, f'robot {link} ({h.backend}, {mode}), {activity}'
+    values = {
+        'robot_connected': h.connected, 'backend': h.backend, 'dry_run': h.dry_run,
+        'link_reading': 'before the move in progress' if h.moving else 'current',
+        'suction': suction, 'release_pending': h.release_pending, 'clearing': h.clearing,
+        'last_pick': 'none yet' if h.last_pick_ok is None else
+        ('ok: ' if h.last_pick_ok else 'failed: ') + h.last_pick,
+        'picks': h.picks, 'failures': h.failures,
+    }
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    return DiagnosticArray(header=header, status=[status])
+
+
 class GraspPlannerNode(Node):
     """Suction targets of every cluster cloud and picks on request; see the module docstring."""
 
@@ -191,6 +277,9 @@ class GraspPlannerNode(Node):
         self._counts = {'picks': 0, 'failures': 0}
         self._arm_fault: str | None = None  # a pick's arm fault: reconnect before the next
         self._release_pending = False  # the pick could not switch suction off: on reconnect
+        self._connected = False  # the link as last read in the motion group
+        self._clearing = False
+        self._last_pick: tuple[bool, str] | None = None
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
         self._state = self.create_publisher(String, STATE_TOPIC, output_qos(depth=10))
@@ -213,6 +302,11 @@ class GraspPlannerNode(Node):
         self._tf_static: Any = None
         self._tf_message: type | None = None
         self._start_tf(motion)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        # The link is read in the motion group (never during a move); published from the
+        # default group, so the status goes on during a pick.
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._read_link, callback_group=motion)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._connect()
         self._publish_state('idle', 'ready' if self._robot.is_connected else 'robot offline')
 
@@ -228,6 +322,7 @@ class GraspPlannerNode(Node):
             self._arm_fault = None
             self._robot.close()
         if self._robot.is_connected:
+            self._connected = True
             return True
         try:
             self._robot.connect()
@@ -240,10 +335,26 @@ class GraspPlannerNode(Node):
             self._rest_pose = self._robot.tcp_pose()
         except RobotError as exc:
             self.get_logger().error(f'robot not connected: {exc}')
+            self._connected = self._robot.is_connected
             return False
+        self._connected = True
         self._rest_since_ns = time.monotonic_ns()
         self._moving = False
         return True
+
+    def _read_link(self) -> None:
+        self._connected = self._robot.is_connected
+
+    def _publish_diagnostics(self) -> None:
+        last = self._last_pick
+        health = PlannerHealth(
+            connected=self._connected, backend=self._setup.driver.backend,
+            dry_run=self._setup.driver.dry_run, release_pending=self._release_pending,
+            clearing=self._clearing, moving=self._moving,
+            last_pick_ok=None if last is None else last[0],
+            last_pick='' if last is None else last[1], **self._counts)
+        header = Header(stamp=self.get_clock().now().to_msg())
+        self._diagnostics.publish(planner_diagnostics(health, header))
 
     def _retry_release(self) -> None:
         if self._release_pending:
@@ -372,6 +483,7 @@ class GraspPlannerNode(Node):
             result = f'dry run, refused: {outcome.reason}' if outcome.dry_run else \
                 outcome.reason
         where = np.round(attempt.target_base, 3).tolist()
+        self._last_pick = (attempt.ok, f'cluster {attempt.cluster} at {where}: {result}')
         self._publish_state('picking', f'cluster {attempt.cluster} at {where}: {result}')
 
     def _publish_plan(self, outcome: PickOutcome) -> None:
@@ -389,6 +501,7 @@ class GraspPlannerNode(Node):
 
     def _on_pick(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self._run_pick()
+        self._last_pick = (response.success, response.message)
         self._publish_state('idle', response.message)
         return response
 
@@ -435,11 +548,14 @@ class GraspPlannerNode(Node):
         else:
             self._clearer.reset()
             self._publish_state('clearing', 'started')
+            self._clearing = True
             try:
                 report = self._clearer.clear(self._capture, self._after_attempt)
             except BaseException:
                 self._after_move()
                 raise
+            finally:
+                self._clearing = False
             self._moving = False  # every pick rested the arm; a last one found no target
             response.success = report.stopped.startswith('no target left') or (
                 report.stopped.startswith('dry run: the first pick was planned'))

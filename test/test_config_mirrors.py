@@ -27,14 +27,18 @@ def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
 
 # Files that hold more parameters of a node (the grasp planner's robot cell).
 EXTRA_FILES = {'grasp_planner': ['robot.yaml']}
+# The top-level key a node's files may have (the others: /** or, for now, the node name).
+KEYS = {'grasp_planner': ('/**',)}
 
 
 def _node_params(node: str) -> dict[str, Any]:
     params: dict[str, Any] = {}
     for name in [f'{node}.yaml', *EXTRA_FILES.get(node, [])]:
         config = yaml.safe_load((CONFIG / name).read_text())
-        assert list(config) == [node], 'a node file is keyed by its node name only'
-        flat = _flatten(config[node]['ros__parameters'])
+        # /** (every node), not the node name: a namespaced or renamed node still reads it.
+        keys = KEYS.get(node, ('/**', node))
+        assert len(config) == 1 and next(iter(config)) in keys, f'{name} is keyed {keys}'
+        flat = _flatten(next(iter(config.values()))['ros__parameters'])
         assert not set(flat) & set(params), f'{name} repeats parameters'
         params.update({k: tuple(v) if isinstance(v, list) and v else v
                        for k, v in flat.items()})

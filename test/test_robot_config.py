@@ -23,7 +23,8 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'robot.yaml'
 def test_shipped_yaml_equals_the_defaults() -> None:
     assert load_robot_config(CONFIG) == RobotSetup()
     values = yaml.safe_load(CONFIG.read_text())
-    assert values == {'grasp_planner': {'ros__parameters': RobotSetup().to_dict()}}
+    # Keyed /** so that a namespaced or renamed node reads it (a node name would not match).
+    assert values == {'/**': {'ros__parameters': RobotSetup().to_dict()}}
 
 
 def test_defaults_are_safe() -> None:
@@ -89,14 +90,18 @@ def _write(tmp_path: Path, text: str) -> Path:
     return path
 
 
-_HEAD = 'grasp_planner:\n  ros__parameters:\n'
+_HEAD = '/**:\n  ros__parameters:\n'
+_EXPECTED = 'expected grasp_planner: or /**: {ros__parameters: ...}'
 
 
 @pytest.mark.parametrize('text, message', [
     ('robot: [1, 2\n', 'not valid YAML'),
-    ('segmenter: {}\n', "expected grasp_planner: {ros__parameters: ...}, got ['segmenter']"),
-    ('- 1\n', 'expected grasp_planner: {ros__parameters: ...}, got list'),
-    ('grasp_planner: {robot: {}}\n', 'expected grasp_planner: {ros__parameters: ...}'),
+    ('segmenter: {}\n', f"{_EXPECTED}, got ['segmenter']"),
+    ('- 1\n', f'{_EXPECTED}, got list'),
+    ('grasp_planner: {robot: {}}\n', _EXPECTED),
+    ("'/**': {robot: {}}\n", _EXPECTED),
+    ("'/**': {ros__parameters: {}}\ngrasp_planner: {ros__parameters: {}}\n",
+     f"{_EXPECTED}, got ['/**', 'grasp_planner']"),
     (_HEAD + '    drivers: {}\n', 'unknown key(s) drivers; a robot config takes dry_run, robot'),
     (_HEAD + '    robot: {speed: 1}\n', 'unknown key(s) robot.speed'),
     (_HEAD + '    robot: {dry_run: false}\n', 'robot.dry_run is spelled dry_run, at the top'),
@@ -122,6 +127,11 @@ def test_loader_fills_defaults_and_reads_values(tmp_path: Path) -> None:
     assert setup.driver.dry_run and setup.pick == PickConfig()
     setup = load_robot_config(_write(tmp_path, _HEAD + '    dry_run: false\n'))
     assert setup.driver.dry_run is False and setup.driver.backend == 'sim'
+
+
+def test_loader_still_reads_the_node_name_key(tmp_path: Path) -> None:
+    old = 'grasp_planner:\n  ros__parameters:\n    robot: {ip: 10.0.0.3}\n'
+    assert load_robot_config(_write(tmp_path, old)).driver.ip == '10.0.0.3'
 
 
 def test_loader_missing_file(tmp_path: Path) -> None:

@@ -215,6 +215,12 @@ def test_robot_params_come_from_the_grasp_planner_section_of_a_params_file(
             str(other), '-p', 'out:=x']
     assert robot_params_file(argv) == robot_yaml
     assert robot_params_file(['calibrate_capture', '--params-file', robot_yaml]) is None
+    old = tmp_path / 'old_robot.yaml'  # the node-name key of files written before /**
+    old.write_text('grasp_planner:\n  ros__parameters:\n    dry_run: true\n')
+    planner = tmp_path / 'planner.yaml'  # a /** file of another node is no robot YAML
+    planner.write_text("'/**':\n  ros__parameters:\n    target: {max_tilt_deg: 20.0}\n")
+    assert robot_params_file(['c', '--ros-args', '--params-file', str(old), '--params-file',
+                              str(planner)]) == str(old)
     bad = tmp_path / 'poses.yaml'
     bad.write_text('poses:\n  - [0.4, 0.0, 0.3, 3.14, 0.0, 0.0]\n')
     with pytest.raises(ConfigError, match='1 poses; the solve needs 3 at least'):

@@ -233,7 +233,7 @@ def test_grasp_pose_in_the_base_frame_and_waypoints_in_a_dry_run(tmp_path: Path)
 
 
 def test_live_pick_on_the_simulated_arm_in_a_namespace(tmp_path: Path) -> None:
-    """Relative topics follow the node's namespace; the clusters topic stays absolute."""
+    """Relative topics follow the node's namespace, its clusters input too."""
     domain = _domain_id()
     topics = {'/cell1/moransac/grasp_pose_base': PoseStamped,
               '/cell1/moransac/grasp_waypoints': MarkerArray,
@@ -241,7 +241,7 @@ def test_live_pick_on_the_simulated_arm_in_a_namespace(tmp_path: Path) -> None:
     with Probe(topics, domain) as probe, \
             NodeProcess('grasp_planner', domain, params=LIVE_SIM, remaps={'__ns': '/cell1'},
                         log_dir=tmp_path) as node:
-        cell = Cell(probe, 'cell1/grasp_planner')
+        cell = Cell(probe, 'cell1/grasp_planner', clusters='/cell1/moransac/clusters')
         received = probe.received
         assert _publish_until(cell, lambda: received['/cell1/moransac/grasp_pose_base'], 60), \
             node.log

@@ -48,11 +48,11 @@ def _cloud(box_x_m: float, header: Header):
 class Cell:
     """The probe's side: publish cluster clouds, call a node's services, watch its state."""
 
-    def __init__(self, probe: Probe, node: str) -> None:
+    def __init__(self, probe: Probe, node: str, clusters: str = '/moransac/clusters') -> None:
         self.probe, self.node = probe, node
         self.box_x_m = 0.0
         self.publisher = probe.node.create_publisher(
-            type(_cloud(0.0, Header())), '/moransac/clusters', output_qos())
+            type(_cloud(0.0, Header())), clusters, output_qos())
         self.clients = {name: probe.node.create_client(Trigger, f'/{node}/{name}')
                         for name in ('pick', 'clear_table')}
 

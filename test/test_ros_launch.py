@@ -1,18 +1,36 @@
-"""The launch file and RViz config agree with the nodes (launch itself is not installed here)."""
+"""
+The launch file: its nodes, arguments and RViz config agree with the nodes, and it runs for real
+through the Jazzy ``launch`` and ``launch_ros`` (vendored in ``../shared``) over DDS: a bag
+written here replays once the segmenter is ready, on sim time, 3 clouds of 3 frames, and a
+namespaced launch puts the clouds under its namespace.
+"""
 
 from __future__ import annotations
 
 import ast
+import importlib.util
+import itertools
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
 import yaml
+from helpers import analytic_frame
 
-from moransac_core.bag import RgbdTopics
+from moransac_core.bag import RgbdTopics, write_rgbd_bag
 from moransac_ros.grasp_planner import MARKER_TOPIC, POSE_TOPIC
 from moransac_ros.segmenter import CLUSTERS_TOPIC, PLANES_TOPIC
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {'segmenter', 'grasp_planner', 'replay'}
+VENDOR = ROOT.parent / 'shared' / 'vendor' / 'ros2-launch-jazzy'
+ARGUMENTS = {'namespace', 'camera_namespace', 'camera_name', 'params_file', 'bag',
+             'use_sim_time', 'replay_delay', 'rviz'}
+START_NS = 1_700_000_000_000_000_000
+_DOMAINS = itertools.count()
 
 
 def _calls(tree: ast.AST, name: str) -> list[ast.Call]:
@@ -43,7 +61,7 @@ def test_launch_starts_every_node_with_its_config() -> None:
     assert all(n['name'] == n['executable'] for n in nodes if n.get('package') == 'moransac_ros')
     arguments = {_keywords(c).get('name') or c.args[0].value
                  for c in _calls(tree, 'DeclareLaunchArgument')}
-    assert arguments == {'params_file', 'bag', 'rviz'}
+    assert arguments == ARGUMENTS
     for node in NODES:
         assert (ROOT / 'config' / f'{node}.yaml').is_file()
 
@@ -52,11 +70,194 @@ def test_rviz_shows_clusters_planes_and_grasp() -> None:
     config = yaml.safe_load((ROOT / 'launch' / 'moransac.rviz').read_text())
     displays = config['Visualization Manager']['Displays']
     topics = {d['Class'].split('/')[-1]: d['Topic']['Value'] for d in displays if 'Topic' in d}
-    assert topics['PointCloud2'] == CLUSTERS_TOPIC
-    assert topics['MarkerArray'] == PLANES_TOPIC
-    assert topics['Pose'] == POSE_TOPIC and topics['Marker'] == MARKER_TOPIC
+    # The nodes' names are relative; RViz shows them as an un-namespaced launch resolves them.
+    assert topics['PointCloud2'] == '/' + CLUSTERS_TOPIC.lstrip('/')
+    assert topics['MarkerArray'] == '/' + PLANES_TOPIC.lstrip('/')
+    assert topics['Pose'] == '/' + POSE_TOPIC.lstrip('/')
+    assert topics['Marker'] == '/' + MARKER_TOPIC.lstrip('/')
     assert topics['Image'] == RgbdTopics().color
     clusters = next(d for d in displays if d['Class'].endswith('PointCloud2'))
     assert clusters['Channel Name'] == 'label'
     frame = config['Visualization Manager']['Global Options']['Fixed Frame']
     assert frame == RgbdTopics().frame_id
+
+
+# -- the launch file run for real ------------------------------------------------------------
+
+def _domain_id() -> int:
+    """A ROS domain of its own for each test (0-101 are safe with Fast DDS on Linux)."""
+    return 10 + (os.getpid() * 19 + 11 + next(_DOMAINS)) % 90
+
+
+def _launch_missing() -> str | None:
+    if not (VENDOR / 'launch' / '__init__.py').is_file():
+        return f'no vendored launch at {VENDOR}'
+    for module in ('osrf_pycommon', 'lark', 'yaml', 'ament_index_python', 'lifecycle_msgs'):
+        if importlib.util.find_spec(module) is None:
+            return f'{module} is not installed (launch needs it)'
+    return None
+
+
+needs_launch = pytest.mark.skipif(_launch_missing() is not None,
+                                  reason=_launch_missing() or '')
+
+_DRIVER = """
+import sys
+from launch import LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+service = LaunchService(argv=sys.argv[2:])
+arguments = [tuple(a.split(':=', 1)) for a in sys.argv[2:]]
+service.include_launch_description(IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(sys.argv[1]), launch_arguments=arguments))
+sys.exit(service.run())
+"""
+
+
+def _prefix(tmp_path: Path) -> Path:
+    """
+    An ament prefix with moransac_ros as ``ros2 launch`` finds it: the package marker, the
+    share folder (this checkout's config and launch) and executables that run this Python.
+    """
+    prefix = tmp_path / 'prefix'
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'moransac_ros'
+    marker.parent.mkdir(parents=True)
+    marker.touch()
+    share = prefix / 'share' / 'moransac_ros'
+    share.mkdir()
+    for name in ('config', 'launch'):
+        (share / name).symlink_to(ROOT / name)
+    lib = prefix / 'lib' / 'moransac_ros'
+    lib.mkdir(parents=True)
+    for node in NODES:
+        launcher = lib / node
+        launcher.write_text(f'#!/bin/sh\nexec {sys.executable} -m moransac_ros.{node} "$@"\n')
+        launcher.chmod(0o755)
+    # launch_ros imports composition_interfaces.srv at import time; no wheel exists for it
+    # and only composable nodes use it: a stand-in module.
+    stand_in = tmp_path / 'stand_in' / 'composition_interfaces'
+    stand_in.mkdir(parents=True)
+    (stand_in / '__init__.py').write_text('from . import srv  # noqa: F401\n')
+    (stand_in / 'srv.py').write_text('class LoadNode:\n    Request = None\n')
+    return prefix
+
+
+class Launch:
+    """``moransac.launch.py`` under a LaunchService in a process of its own (its own group)."""
+
+    def __init__(self, tmp_path: Path, domain: int, arguments: dict[str, str]) -> None:
+        prefix = _prefix(tmp_path)
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1',
+                   AMENT_PREFIX_PATH=os.pathsep.join([str(prefix), sys.prefix]),
+                   PYTHONPATH=os.pathsep.join([str(VENDOR), str(tmp_path / 'stand_in'),
+                                               str(ROOT), os.environ.get('PYTHONPATH', '')]))
+        self.log_path = tmp_path / 'launch.log'
+        self._log = self.log_path.open('w')
+        self.process = subprocess.Popen(
+            [sys.executable, '-c', _DRIVER, str(ROOT / 'launch' / 'moransac.launch.py'),
+             *(f'{k}:={v}' for k, v in arguments.items())],
+            env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    @property
+    def log(self) -> str:
+        return self.log_path.read_text()
+
+    def stop(self) -> int:
+        """SIGINT, as Ctrl-C: launch shuts its nodes down; the group is killed if it hangs."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        self._log.close()
+        return self.process.returncode
+
+    def __enter__(self) -> Launch:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _params_file(tmp_path: Path) -> Path:
+    """A fast method for every segmenter, however named or namespaced (``/**``)."""
+    path = tmp_path / 'fast.yaml'
+    path.write_text("'/**':\n  ros__parameters:\n    method: ransac\n"
+                    '    pipeline: {num_points: 4000}\n')
+    return path
+
+
+def _bag(tmp_path: Path, topics: RgbdTopics | None = None) -> list[int]:
+    write_rgbd_bag(tmp_path / 'bag', [analytic_frame()] * 3, topics=topics or RgbdTopics(),
+                   start_ns=START_NS)
+    return [START_NS + i * 1_000_000_000 for i in range(3)]
+
+
+def _parameter(probe, node: str, name: str):
+    from rcl_interfaces.srv import GetParameters
+
+    client = probe.node.create_client(GetParameters, f'{node}/get_parameters')
+    assert probe.spin_until(client.service_is_ready, 30), node
+    future = client.call_async(GetParameters.Request(names=[name]))
+    assert probe.spin_until(future.done, 10), node
+    return future.result().values[0].bool_value
+
+
+@needs_launch
+def test_launch_replays_a_bag_into_the_segmenter_once_it_is_ready(tmp_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+    from std_srvs.srv import Trigger
+
+    from moransac_ros.conversions import stamp_to_ns
+    from moransac_ros.harness import Probe
+
+    stamps = _bag(tmp_path)
+    domain = _domain_id()
+    topics = {'/moransac/clusters': PointCloud2, '/clock': Clock}
+    with Probe(topics, domain) as probe, Launch(tmp_path, domain, {
+            'bag': str(tmp_path / 'bag'), 'params_file': str(_params_file(tmp_path))}) as run:
+        clouds = probe.received['/moransac/clusters']
+        probe.spin_until(lambda: len(clouds) >= 3 or run.process.poll() is not None, 120)
+        assert [stamp_to_ns(c.msg.header.stamp) for c in clouds] == stamps, run.log
+        # /clock from the replay: the recorded stamps (one before each message).
+        assert sorted({stamp_to_ns(c.msg.clock) for c in probe.received['/clock']}) == stamps
+        # Both nodes run on the replayed /clock (use_sim_time defaults to true with a bag).
+        assert _parameter(probe, '/segmenter', 'use_sim_time') is True
+        assert _parameter(probe, '/grasp_planner', 'use_sim_time') is True
+        # The grasp planner saw the clouds: ~/pick answers from them.
+        client = probe.node.create_client(Trigger, '/grasp_planner/pick')
+        assert probe.spin_until(client.service_is_ready, 30)
+        future = client.call_async(Trigger.Request())
+        assert probe.spin_until(future.done, 60), run.log
+        answer = future.result().message
+        assert answer.startswith('dry run: pick of cluster'), (answer, run.log)
+    log = run.log
+    # The replay started only after the segmenter's ready line.
+    ready = log.index('segmenting ')
+    assert ready < log.index('[replay'), log
+    assert 'replayed' in log, log
+
+
+@needs_launch
+def test_namespaced_launch_with_a_camera_prefix(tmp_path: Path) -> None:
+    from sensor_msgs.msg import PointCloud2
+
+    from moransac_ros.conversions import stamp_to_ns
+    from moransac_ros.harness import Probe
+
+    camera = RgbdTopics('/cam/d435/color/image_raw',
+                        '/cam/d435/aligned_depth_to_color/image_raw',
+                        '/cam/d435/color/camera_info')
+    stamps = _bag(tmp_path, camera)
+    domain = _domain_id()
+    topics = {'/robot1/moransac/clusters': PointCloud2, '/moransac/clusters': PointCloud2}
+    with Probe(topics, domain) as probe, Launch(tmp_path, domain, {
+            'bag': str(tmp_path / 'bag'), 'params_file': str(_params_file(tmp_path)),
+            'namespace': 'robot1', 'camera_namespace': 'cam', 'camera_name': 'd435'}) as run:
+        clouds = probe.received['/robot1/moransac/clusters']
+        probe.spin_until(lambda: len(clouds) >= 3 or run.process.poll() is not None, 120)
+        assert [stamp_to_ns(c.msg.header.stamp) for c in clouds] == stamps, run.log
+        assert probe.received['/moransac/clusters'] == []

@@ -10,7 +10,7 @@ grasp_planner node, so the node and the core tools read the same calibration:
 
 .. code-block:: yaml
 
-    grasp_planner:
+    /**:
       ros__parameters:
         dry_run: true                                            # RobotConfig.dry_run
         robot: {backend: sim, ip: 192.168.1.10, ...}             # RobotConfig
@@ -525,21 +525,24 @@ def load_robot_config(path: str | Path) -> RobotSetup:
     """
     Read a :class:`RobotSetup` from a ROS 2 parameter file of the grasp_planner node.
 
-    The layout is ``grasp_planner: {ros__parameters: {dry_run, robot, safety, pick,
-    hand_eye}}``, as ``config/robot.yaml`` ships it, so one file serves the node
-    (``--params-file``) and the core tools. Missing keys take their defaults; an unreadable
-    file, invalid YAML, an unknown key or a bad value raises
-    :class:`~moransac_core.errors.ConfigError` with one line naming the file and the dotted key.
+    The layout is ``/**: {ros__parameters: {dry_run, robot, safety, pick, hand_eye}}``, as
+    ``config/robot.yaml`` ships it (``/**`` matches every node, so a namespaced or renamed
+    grasp planner and ``calibrate_capture`` read the same file with ``--params-file``); the
+    older key ``grasp_planner:`` in place of ``/**:`` is still read. Missing keys take their
+    defaults; an unreadable file, invalid YAML, another layout, an unknown key or a bad value
+    raises :class:`~moransac_core.errors.ConfigError` with one line naming the file and the
+    dotted key.
     """
     from moransac_core.io.yaml_files import read_yaml
 
     values = read_yaml(path, 'the robot config')
-    node = values.get('grasp_planner') if isinstance(values, dict) else None
-    if not (isinstance(values, dict) and list(values) == ['grasp_planner']
-            and isinstance(node, dict) and list(node) == ['ros__parameters']):
-        keys = list(values) if isinstance(values, dict) else type(values).__name__
-        raise ConfigError(f'{path}: expected grasp_planner: {{ros__parameters: ...}}, got '
-                          f'{keys}')
+    keys = list(values) if isinstance(values, dict) else []
+    node = values[keys[0]] if len(keys) == 1 and keys[0] in ('/**', 'grasp_planner') \
+        else None
+    if not (isinstance(node, dict) and list(node) == ['ros__parameters']):
+        got = keys if isinstance(values, dict) else type(values).__name__
+        raise ConfigError(f'{path}: expected grasp_planner: or /**: {{ros__parameters: ...}}, '
+                          f'got {got}')
     try:
         return RobotSetup.from_dict(_nest(node['ros__parameters'] or {}))
     except ConfigError as error:
