@@ -113,7 +113,7 @@ from moransac_ros.params import (
     declare_parameters,
     specs_from_dataclass,
 )
-from moransac_ros.qos import output_qos
+from moransac_ros.qos import latched_qos, output_qos
 from moransac_ros.runner import run_node, spin
 from moransac_ros.segmenter import CLUSTERS_TOPIC
 from moransac_ros.tf_frames import (
@@ -282,7 +282,8 @@ class GraspPlannerNode(Node):
         self._last_pick: tuple[bool, str] | None = None
         self._pose = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos())
         self._marker = self.create_publisher(Marker, MARKER_TOPIC, output_qos())
-        self._state = self.create_publisher(String, STATE_TOPIC, output_qos(depth=10))
+        # Transient local: a subscriber that joins later still gets the latest state.
+        self._state = self.create_publisher(String, STATE_TOPIC, latched_qos(depth=10))
         self._pose_base = self.create_publisher(PoseStamped, POSE_BASE_TOPIC, output_qos())
         self._waypoints = self.create_publisher(MarkerArray, WAYPOINTS_TOPIC, output_qos())
         clouds, motion = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()

@@ -12,6 +12,7 @@ its ``__post_init__`` rejects what is out of range.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -113,16 +114,18 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     if spec.read_only:
         text += ' (Read at startup.)'
     result = ParameterDescriptor(description=text, read_only=spec.read_only)
-    if isinstance(spec.default, bool):
-        return result
+    if spec.choices:  # what `ros2 param describe` shows as the constraints
+        result.additional_constraints = f'One of: {", ".join(spec.choices)}'
+    if isinstance(spec.default, bool) or (spec.low is None and spec.high is None):
+        return result  # unbounded: no range (the dataclass checks the value)
     if isinstance(spec.default, int):
         result.integer_range = [IntegerRange(
             from_value=int(spec.low if spec.low is not None else -INT_MAX),
             to_value=int(spec.high if spec.high is not None else INT_MAX), step=1)]
     elif isinstance(spec.default, float):
         result.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low if spec.low is not None else -1e300),
-            to_value=float(spec.high if spec.high is not None else 1e300), step=0.0)]
+            from_value=float(spec.low if spec.low is not None else -math.inf),
+            to_value=float(spec.high if spec.high is not None else math.inf), step=0.0)]
     return result
 
 

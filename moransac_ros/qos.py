@@ -9,7 +9,13 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-__all__ = ['RELIABILITY', 'input_qos', 'output_qos', 'replay_qos']
+__all__ = [
+    'RELIABILITY',
+    'input_qos',
+    'latched_qos',
+    'output_qos',
+    'replay_qos',
+]
 
 RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
                'best_effort': ReliabilityPolicy.BEST_EFFORT}
@@ -29,6 +35,14 @@ def output_qos(depth: int = 2) -> QoSProfile:
     """Results: reliable, keep-last ``depth``, volatile."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+def latched_qos(depth: int = 10) -> QoSProfile:
+    """A state: reliable, keep-last ``depth``, transient local, so that a subscriber that
+    joins late (``ros2 topic echo`` after a pick) still gets the latest."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def replay_qos(reliable: bool, transient_local: bool, depth: int = 10) -> QoSProfile:

@@ -8,6 +8,7 @@ from moransac_core.errors import ConfigError
 from moransac_core.merge import MergeConfig
 from moransac_core.pipeline import PipelineConfig
 from moransac_ros.params import (
+    ParamSpec,
     attribute_docs,
     dataclass_from_params,
     descriptor,
@@ -44,6 +45,13 @@ def test_descriptor_carries_range_choices_and_read_only() -> None:
     method = descriptor(specs['method'])
     assert method.read_only and 'o3d-patches' in method.description
     assert descriptor(specs['sync.tolerance_s']).floating_point_range[0].to_value == 1.0
+    assert method.additional_constraints.startswith('One of: ') and \
+        'o3d-patches' in method.additional_constraints
+    # A value the dataclass bounds on one side only shows that side, not a +-1e300 range.
+    half = descriptor(ParamSpec('x', 1.0, 'x', 0.0, None))
+    assert half.floating_point_range[0].from_value == 0.0
+    assert half.floating_point_range[0].to_value == float('inf')
+    assert not descriptor(ParamSpec('y', 1.0, 'y')).floating_point_range
 
 
 @pytest.mark.parametrize('name,edge,outside', [

@@ -6,16 +6,18 @@ that reads OK, then WARN after a failed pick, and a live robot that cannot conne
 from __future__ import annotations
 
 import itertools
+import json
 import os
 from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from moransac_ros.grasp_planner import PlannerHealth, planner_diagnostics
 from moransac_ros.harness import NodeProcess, Probe
+from moransac_ros.qos import latched_qos
 
 NAME = 'moransac: grasp_planner'
 _DOMAINS = itertools.count()
@@ -88,6 +90,17 @@ def test_dry_run_is_ok_then_warn_after_a_failed_pick(tmp_path: Path) -> None:
         warn = _wait_for(probe, DiagnosticStatus.WARN)
         assert warn.message.startswith('last pick failed: no clusters captured at rest')
         assert _values(warn)['last_pick'].startswith('failed: no clusters')
+        # The state topic is transient local: a subscriber that joins now, after the pick,
+        # still gets the latest state without the planner publishing again.
+        with Probe({'/moransac/grasp_state': String}, domain, qos=latched_qos(),
+                   name='late_probe') as late:
+            def states() -> list[dict]:
+                return [json.loads(r.msg.data) for r in late.received['/moransac/grasp_state']]
+
+            # The history arrives in order, the latest (the failed pick's answer) last.
+            assert late.spin_until(lambda: any('no clusters' in s['detail'] for s in states()),
+                                   10), states()
+            assert states()[-1]['state'] == 'idle' and 'no clusters' in states()[-1]['detail']
         assert node.alive()
 
 
