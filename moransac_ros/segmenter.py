@@ -260,6 +260,8 @@ class SegmenterNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         self._values, self._pipeline = values, pipeline
         self._pairer.tolerance_ns = self._tolerance_ns()
+        if hasattr(self._segmenter, 'seed'):  # the next frame's draws follow pipeline.seed
+            self._segmenter.seed = pipeline.seed
         return SetParametersResult(successful=True)
 
     # --- worker ---------------------------------------------------------------------------

@@ -140,3 +140,26 @@ def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
         node.close()
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_pipeline_seed_set_at_run_time_reaches_the_segmenter() -> None:
+    import os
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from moransac_ros.segmenter import SegmenterNode
+
+    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
+                     'pipeline.num_points:=4000', '-p', 'diagnostics_period_s:=0.0'],
+               domain_id=10 + (os.getpid() * 7 + 64) % 90)
+    node = SegmenterNode()
+    try:
+        assert node._segmenter.seed == node._pipeline.seed
+        result = node.set_parameters([Parameter('pipeline.seed', value=7)])[0]
+        assert result.successful, result.reason
+        assert node._segmenter.seed == 7 and node._pipeline.seed == 7
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
