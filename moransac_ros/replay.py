@@ -36,6 +36,8 @@ __all__ = ['GLOBAL_TOPICS', 'ReplayNode', 'main', 'message_class', 'publish_name
            'replay_specs']
 
 ACK_TIMEOUT_S = 5.0
+CLOCK_HZ = 50.0
+"""How often ``/clock`` is published between a bag's messages (wall time)."""
 GLOBAL_TOPICS = frozenset({'/tf', '/tf_static', '/clock', '/diagnostics', '/rosout',
                            '/parameter_events'})
 """Recorded topics replayed under their absolute name: ROS-wide by convention."""
@@ -104,6 +106,7 @@ class ReplayNode(Node):
             raise ConfigError(f'{self._reader.path}: nothing to replay')
         self._clock = (self.create_publisher(Clock, '/clock', output_qos(depth=10))
                        if self._values['clock'] else None)
+        self._clock_ns = 0  # the last /clock published: it never goes back within a pass
 
     def play(self) -> int:
         """Publish the bag (again and again with ``loop``); return the exit status."""
@@ -129,19 +132,31 @@ class ReplayNode(Node):
 
     def _play_once(self, rate: float, offset_ns: int) -> int:
         start_wall, first_ns, count = time.monotonic(), None, 0
+        self._clock_ns = 0  # a loop starts the bag's time again
         for message in self._reader.messages(self._outputs, offset_ns):
             first_ns = message.timestamp_ns if first_ns is None else first_ns
-            wait = start_wall + (message.timestamp_ns - first_ns) * 1e-9 / rate - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            due = start_wall + (message.timestamp_ns - first_ns) * 1e-9 / rate
+            while (wait := due - time.monotonic()) > 0:
+                # Sim time runs on between messages too (as ros2 bag play --clock does):
+                # timers of nodes on /clock do not stall in a gap of the bag.
+                if self._clock is not None and count:
+                    now_ns = first_ns + round((time.monotonic() - start_wall) * rate * 1e9)
+                    self._publish_clock(min(now_ns, message.timestamp_ns - 1))
+                time.sleep(min(wait, 1.0 / CLOCK_HZ) if self._clock is not None else wait)
             if not rclpy.ok():
                 break
             if self._clock is not None:
-                sec, nanosec = divmod(message.timestamp_ns, 1_000_000_000)
-                self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+                self._publish_clock(message.timestamp_ns)
             self._outputs[message.topic].publish(message.data)
             count += 1
         return count
+
+    def _publish_clock(self, stamp_ns: int) -> None:
+        """Publish ``stamp_ns`` on ``/clock``, never going back."""
+        stamp_ns = max(stamp_ns, self._clock_ns)
+        self._clock_ns = stamp_ns
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
     def close(self) -> None:
         """Close the bag."""

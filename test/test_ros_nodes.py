@@ -264,7 +264,11 @@ def test_replay_options_on_an_mcap_bag(tmp_path: Path) -> None:
         START_NS + i * 100_000_000 for i in (2, 3, 4)]
     assert probe.received['/text'] == []
     clocks = [stamp_to_ns(r.msg.clock) for r in probe.received['/clock']]
-    assert clocks == [START_NS + i * 100_000_000 for i in (2, 3, 4)]
+    stamps = [START_NS + i * 100_000_000 for i in (2, 3, 4)]
+    # Every message's time, and sim time running on between them, never going back.
+    assert set(stamps) <= set(clocks) and clocks == sorted(clocks), clocks
+    assert clocks[0] == stamps[0] and clocks[-1] == stamps[-1], clocks
+    assert len(clocks) > len(stamps), clocks  # ticks in the 0.05 s wall gaps (50 Hz)
     arrivals = [r.arrived_s for r in probe.received['/image']]
     assert 0.05 < arrivals[-1] - arrivals[0] < 0.6  # 0.2 s of bag at rate 2
 
