@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -79,3 +80,23 @@ def running_emulator(time_scale: float, contact_z_m: float = 0.05) -> Iterator[o
             yield process
         finally:
             process.stop()
+
+
+def feed_segmenter(node: object, stamp_s: int, color: object, depth: object,
+                   info: object) -> None:
+    """
+    Hand one frame to an in-process SegmenterNode's callbacks (as its subscriptions would),
+    stamped ``stamp_s``, and wait until its worker has finished with it.
+    """
+    counts = node._counts  # type: ignore[attr-defined]
+    done = counts['malformed'] + counts['segmented']
+    for msg in (color, depth, info):
+        msg.header.stamp.sec = stamp_s  # type: ignore[attr-defined]
+    node._on_info(info)  # type: ignore[attr-defined]
+    node._on_color(color)  # type: ignore[attr-defined]
+    node._on_depth(depth)  # type: ignore[attr-defined]
+    deadline = time.monotonic() + 30
+    while counts['malformed'] + counts['segmented'] == done:
+        assert time.monotonic() < deadline, f'frame {stamp_s} never processed'
+        assert node._worker.is_alive(), 'the worker thread died'  # type: ignore[attr-defined]
+        time.sleep(0.01)

@@ -12,12 +12,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import analytic_frame
+from helpers import analytic_frame, feed_segmenter
 from sensor_msgs.msg import CameraInfo, PointField
 
 from moransac_ros.conversions import LABELLED_CLOUD_DTYPE, array_to_pointcloud2, numpy_to_image
@@ -86,21 +85,7 @@ def segmenter():
         rclpy.try_shutdown()
 
 
-def _feed(node, stamp_s: int, color, depth, info) -> None:
-    """Hand one frame to the node's callbacks (as its subscriptions would); wait for the
-    worker to finish it."""
-    counts = node._counts
-    done = counts['malformed'] + counts['segmented']
-    for msg in (color, depth, info):
-        msg.header.stamp.sec = stamp_s
-    node._on_info(info)
-    node._on_color(color)
-    node._on_depth(depth)
-    deadline = time.monotonic() + 30
-    while counts['malformed'] + counts['segmented'] == done:
-        assert time.monotonic() < deadline, f'frame {stamp_s} never processed'
-        assert node._worker.is_alive(), 'the worker thread died'
-        time.sleep(0.01)
+_feed = feed_segmenter
 
 
 def test_segmenter_skips_every_malformed_frame_and_keeps_working(segmenter) -> None:

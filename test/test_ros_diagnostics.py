@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from helpers import analytic_frame
+from helpers import analytic_frame, feed_segmenter
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -95,32 +98,30 @@ def _messages(frame) -> tuple[Image, Image, CameraInfo]:
     return color, depth, info
 
 
-def _feed(node, stamp_s: int, color: Image, depth: Image, info: CameraInfo) -> None:
-    counts = node._counts
-    done = counts['malformed'] + counts['segmented']
-    for msg in (color, depth, info):
-        msg.header.stamp.sec = stamp_s
-    node._on_info(info)
-    node._on_color(color)
-    node._on_depth(depth)
-    deadline = time.monotonic() + 30
-    while counts['malformed'] + counts['segmented'] == done:
-        assert time.monotonic() < deadline, f'frame {stamp_s} never processed'
-        time.sleep(0.01)
+_feed = feed_segmenter
 
 
-def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
-    import os
-
+@contextmanager
+def _segmenter(offset: int) -> Iterator[object]:
+    """An in-process SegmenterNode (ransac, 4000 points) on its own domain."""
     import rclpy
 
     from moransac_ros.segmenter import SegmenterNode
 
     rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
                      'pipeline.num_points:=4000', '-p', 'diagnostics_period_s:=0.0'],
-               domain_id=10 + (os.getpid() * 7 + 63) % 90)
+               domain_id=10 + (os.getpid() * 7 + offset) % 90)
     node = SegmenterNode()
     try:
+        yield node
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
+    with _segmenter(63) as node:
         frame = analytic_frame(48, 64)
         for stamp in (1, 2, 3):
             color, depth, info = _messages(frame)
@@ -136,30 +137,13 @@ def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
         status = node.diagnostics().status[0]
         assert status.level == DiagnosticStatus.WARN, status.message
         assert '3 of 4 frames of the last 10 s rejected' in status.message
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def test_pipeline_seed_set_at_run_time_reaches_the_segmenter() -> None:
-    import os
-
-    import rclpy
     from rclpy.parameter import Parameter
 
-    from moransac_ros.segmenter import SegmenterNode
-
-    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
-                     'pipeline.num_points:=4000', '-p', 'diagnostics_period_s:=0.0'],
-               domain_id=10 + (os.getpid() * 7 + 64) % 90)
-    node = SegmenterNode()
-    try:
+    with _segmenter(64) as node:
         assert node._segmenter.seed == node._pipeline.seed
         result = node.set_parameters([Parameter('pipeline.seed', value=7)])[0]
         assert result.successful, result.reason
         assert node._segmenter.seed == 7 and node._pipeline.seed == 7
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
