@@ -126,8 +126,8 @@ def test_a_worker_frozen_mid_move_starves_the_watchdog_and_the_arm_stops(
         assert _wait(lambda: emulator.get('moving'), 5.0)
         os.kill(robot.pid, signal.SIGSTOP)  # frozen: no more kicks, nobody to send stopL
         try:
-            # The 2 Hz watchdog allows 0.5 s; the arm then brakes to rest, short of the target.
-            assert _wait(lambda: not emulator.get('moving'), 2.0)
+            # The 1 Hz watchdog allows 1 s; the arm then brakes to rest, short of the target.
+            assert _wait(lambda: not emulator.get('moving'), 3.0)
             assert any(name == 'watchdog_stop' for name, _, _ in emulator.get('commands'))
             assert not emulator.get('program_running')
             assert emulator.get('tcp_pose')[1] < target[1] - 0.05

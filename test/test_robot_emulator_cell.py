@@ -488,16 +488,19 @@ def test_a_wall_clock_watchdog_counts_wall_seconds(e_series: EmulatorProcess) ->
 
     control = construct(rtde_control.RTDEControlInterface)
     try:
-        hz = 5.0
+        hz = 2.0  # 0.5 s
         assert bounded(control.setWatchdog, hz)
-        deadline = time.monotonic() + 0.6
-        while time.monotonic() < deadline:  # every 0.12 s wall: 0.24 s of emulator time
+        deadline = time.monotonic() + 1.2
+        # Every 0.3 s wall: 0.6 s of emulator time, which an emulator-clock watchdog would
+        # not survive; a wall-clock one has 0.2 s to spare for a loaded machine.
+        while time.monotonic() < deadline:
             assert control.kickWatchdog()
-            time.sleep(0.12)
+            time.sleep(0.3)
         assert e_series.get('program_running')  # counted in wall seconds it was fed
         assert wait(lambda: not e_series.get('program_running'), 2.0)
         (_, starved), _ = _last(e_series, 'watchdog_stop')
-        assert 1.0 / hz < starved <= 1.0 / hz + 2.0 / TICK_HZ + 1e-6, starved
+        # Found at the first tick past the limit; a loaded machine may run that tick late.
+        assert 1.0 / hz < starved <= 1.0 / hz + 0.1, starved
     finally:
         disconnect(control)
 

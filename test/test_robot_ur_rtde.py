@@ -449,7 +449,7 @@ def test_the_watchdog_is_set_and_kicked_until_close(rig: Rig) -> None:
     robot.connect()
     assert ('setWatchdog', (5.0,)) in rig.calls
     time.sleep(0.5)
-    assert rig.kicks >= 0.5 * 25 * 0.5  # 25 Hz asked; half of it on a loaded machine
+    assert rig.kicks >= 0.5 * 50 * 0.5  # 50 Hz asked; half of it on a loaded machine
     robot.close()
     kicks = rig.kicks
     time.sleep(0.2)

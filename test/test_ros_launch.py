@@ -222,8 +222,11 @@ def test_launch_replays_a_bag_into_the_segmenter_once_it_is_ready(tmp_path: Path
         clouds = probe.received['/moransac/clusters']
         probe.spin_until(lambda: len(clouds) >= 3 or run.process.poll() is not None, 120)
         assert [stamp_to_ns(c.msg.header.stamp) for c in clouds] == stamps, run.log
-        # /clock from the replay: the recorded stamps (one before each message).
-        assert sorted({stamp_to_ns(c.msg.clock) for c in probe.received['/clock']}) == stamps
+        # /clock from the replay: the recorded stamps (one before each message), and sim time
+        # running on between them, within the bag's span.
+        clocks = {stamp_to_ns(c.msg.clock) for c in probe.received['/clock']}
+        assert set(stamps) <= clocks and min(clocks) == min(stamps), sorted(clocks)
+        assert max(clocks) == max(stamps), sorted(clocks)
         # Both nodes run on the replayed /clock (use_sim_time defaults to true with a bag).
         assert _parameter(probe, '/segmenter', 'use_sim_time') is True
         assert _parameter(probe, '/grasp_planner', 'use_sim_time') is True

@@ -139,7 +139,8 @@ class RobotConfig:
     payload_tolerance_kg : how far the controller's payload may differ.
     watchdog_hz : ur_rtde's watchdog (``setWatchdog``): the control script stops the arm
         when this process has not kicked it for 1 / ``watchdog_hz`` seconds (a frozen or
-        crashed driver); a thread kicks it 5 times as often. 0 switches it off.
+        crashed driver); a thread kicks it ten times in that window (every 0.1 s at most).
+        1 Hz leaves a loaded PC's scheduling pauses room; 0 switches it off.
     isolate_driver : run ur_rtde in a worker process
         (:class:`~moransac_core.robot.process_robot.ProcessRobot`), so that a controller that
         stalls it, or a crash inside it, ends that process with an error instead of freezing
@@ -174,7 +175,7 @@ class RobotConfig:
     payload_kg: float = 0.5
     payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.05)
     payload_tolerance_kg: float = 0.05
-    watchdog_hz: float = 2.0
+    watchdog_hz: float = 1.0
     isolate_driver: bool = True
 
     def __post_init__(self) -> None:

@@ -483,20 +483,20 @@ class UrRtdeRobot(CommandGate, Robot):
             raise RobotConnectionError(f'setWatchdog({hz}) was refused by {self.config.ip}')
         control, stop, lock = self._control, threading.Event(), self._control_lock
         self._watchdog_stop = stop
-        period = 1.0 / (5.0 * hz)
+        period = min(0.1, 1.0 / (10.0 * hz))  # ten kicks at least in every window
 
         def kick() -> None:
             # Unbounded on purpose: a kick that hangs starves the watchdog, and the
-            # controller then stops the arm, which is what the watchdog is for.
+            # controller then stops the arm, which is what the watchdog is for. A kick that
+            # fails (a link that drops and comes back) is tried again at the next period.
             while not stop.wait(period):
                 try:
                     with lock:
                         if stop.is_set():
                             return
                         control.kickWatchdog()
-                except Exception as error:  # the link dropped: the controller acts on it
+                except Exception as error:  # the controller acts on missing kicks itself
                     log.debug('kickWatchdog: %s', error)
-                    return
 
         self._watchdog = threading.Thread(target=kick, name='ur_rtde watchdog', daemon=True)
         self._watchdog.start()
