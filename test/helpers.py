@@ -100,3 +100,25 @@ def feed_segmenter(node: object, stamp_s: int, color: object, depth: object,
         assert time.monotonic() < deadline, f'frame {stamp_s} never processed'
         assert node._worker.is_alive(), 'the worker thread died'  # type: ignore[attr-defined]
         time.sleep(0.01)
+
+
+@contextmanager
+def in_process_segmenter(domain_id: int, *args: str) -> Iterator[object]:
+    """
+    A SegmenterNode in this process (ransac, 4000 points, then ``args`` as ``-p`` values) on
+    ``domain_id``; closed, destroyed and rclpy shut down afterwards.
+    """
+    import rclpy
+
+    from moransac_ros.segmenter import SegmenterNode
+
+    params = ['method:=ransac', 'pipeline.num_points:=4000', *args]
+    rclpy.init(args=['segmenter', '--ros-args', *[a for p in params for a in ('-p', p)]],
+               domain_id=domain_id)
+    node = SegmenterNode()
+    try:
+        yield node
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()

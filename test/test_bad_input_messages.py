@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import analytic_frame, feed_segmenter
+from helpers import analytic_frame, feed_segmenter, in_process_segmenter
 from sensor_msgs.msg import CameraInfo, PointField
 
 from moransac_ros.conversions import LABELLED_CLOUD_DTYPE, array_to_pointcloud2, numpy_to_image
@@ -70,19 +70,8 @@ def _bad_segmenter_inputs() -> dict[str, tuple]:
 
 @pytest.fixture
 def segmenter():
-    import rclpy
-
-    from moransac_ros.segmenter import SegmenterNode
-
-    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
-                     'pipeline.num_points:=4000'], domain_id=_domain(61))
-    node = SegmenterNode()
-    try:
+    with in_process_segmenter(_domain(61)) as node:
         yield node
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 _feed = feed_segmenter

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from helpers import analytic_frame, feed_segmenter
+from helpers import analytic_frame, feed_segmenter, in_process_segmenter
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -101,23 +99,10 @@ def _messages(frame) -> tuple[Image, Image, CameraInfo]:
 _feed = feed_segmenter
 
 
-@contextmanager
-def _segmenter(offset: int) -> Iterator[object]:
-    """An in-process SegmenterNode (ransac, 4000 points) on its own domain."""
-    import rclpy
-
-    from moransac_ros.segmenter import SegmenterNode
-
-    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=ransac', '-p',
-                     'pipeline.num_points:=4000', '-p', 'diagnostics_period_s:=0.0'],
-               domain_id=10 + (os.getpid() * 7 + offset) % 90)
-    node = SegmenterNode()
-    try:
-        yield node
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def _segmenter(offset: int):
+    """An in-process segmenter (ransac, 4000 points, no periodic status) on its own domain."""
+    return in_process_segmenter(10 + (os.getpid() * 7 + offset) % 90,
+                                'diagnostics_period_s:=0.0')
 
 
 def test_segmenter_status_is_error_when_every_frame_is_malformed() -> None:
