@@ -23,7 +23,13 @@ Arguments:
   is given, false for a live camera.
 - ``params_file``: one more YAML for every node, after the shipped ones (keyed ``/**:`` or by
   node name, e.g. ``segmenter: {ros__parameters: {method: o3d-patches}}``).
-- ``rviz``: open RViz with clusters, planes and the grasp pose.
+- ``rviz``: open RViz with the cloud (camera colours), the plane patches (one colour a
+  cluster, as in the overlays; unassigned points have none), the grasp pose and the colour
+  image, on this launch's topics (its namespace and camera prefix).
+- ``fixed_frame``: RViz's fixed frame; the camera's optical frame by default, which needs no
+  TF. The grid lies in the frame's horizontal plane: XZ in an ``*_optical_frame`` (y down),
+  XY otherwise (``base`` on a live cell, where the grasp planner broadcasts TF, or
+  ``camera_link`` with the RealSense driver's or a recorded ``/tf_static``).
 
 Each node reads its own ``config/<node>.yaml`` (the grasp planner also ``config/robot.yaml``,
 the robot cell), then ``params_file`` when given.
@@ -32,12 +38,14 @@ the robot cell), then ``params_file`` when given.
 from __future__ import annotations
 
 import os
+import tempfile
+from pathlib import Path
 
+import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchContext, LaunchDescription
 from launch.action import Action
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
-from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessIO
 from launch.events.process import ProcessIO
 from launch.substitutions import LaunchConfiguration
@@ -45,6 +53,8 @@ from launch_ros.actions import Node
 
 PACKAGE = 'moransac_ros'
 CONFIG_FILES = {'grasp_planner': ['grasp_planner.yaml', 'robot.yaml']}
+CAMERA_FRAME = 'camera_color_optical_frame'
+"""The RealSense colour optical frame (RgbdTopics' frame_id), RViz's default fixed frame."""
 SEGMENTER_INPUT_PREFIX = 'camera/camera'
 """The prefix of the segmenter's relative input names (RealSense's defaults, RgbdTopics)."""
 CAMERA_STREAMS = ('color/image_raw', 'color/image_raw/compressed', 'color/camera_info',
@@ -53,6 +63,8 @@ CAMERA_STREAMS = ('color/image_raw', 'color/image_raw/compressed', 'color/camera
 READY_TEXT = 'segmenting '
 """The start of the segmenter's ready line: logged after the warm-up and its subscriptions."""
 TRUE = ('true', '1', 'yes', 'on')
+OPTICAL_SUFFIX = '_optical_frame'
+"""REP 103's suffix of camera frames with z forward, x right and y down."""
 
 
 def camera_prefix(camera_namespace: str, camera_name: str) -> str:
@@ -67,6 +79,44 @@ def camera_remappings(camera_namespace: str, camera_name: str) -> list[tuple[str
     if prefix == SEGMENTER_INPUT_PREFIX:
         return []
     return [(f'{SEGMENTER_INPUT_PREFIX}/{s}', f'{prefix}/{s}') for s in CAMERA_STREAMS]
+
+
+def resolve(name: str, namespace: str) -> str:
+    """A topic name as a node in ``namespace`` resolves it (absolute names stay)."""
+    if name.startswith('/'):
+        return name
+    return '/' + '/'.join(p for p in (namespace.strip('/'), name) if p)
+
+
+def rviz_config(template: dict, namespace: str, camera: str, fixed_frame: str) -> dict:
+    """
+    The shipped RViz config (``template``, its topics un-namespaced) for one launch: each topic
+    in ``namespace``, the colour image under the ``camera`` prefix, the fixed frame and the
+    grid in that frame's horizontal plane.
+    """
+    config = yaml.safe_load(yaml.safe_dump(template))  # a deep copy
+    manager = config['Visualization Manager']
+    color = f'/{SEGMENTER_INPUT_PREFIX}/color/image_raw'
+    for display in manager['Displays']:
+        if 'Topic' in display:
+            topic = display['Topic']['Value']
+            display['Topic']['Value'] = (
+                resolve(f'{camera}/color/image_raw', namespace) if topic == color
+                else resolve(topic.lstrip('/'), namespace))
+        if display['Class'].endswith('/Grid'):
+            display['Plane'] = 'XZ' if fixed_frame.endswith(OPTICAL_SUFFIX) else 'XY'
+    manager['Global Options']['Fixed Frame'] = fixed_frame
+    return config
+
+
+def _rviz(share: str, namespace: str, camera: str, fixed_frame: str) -> Node:
+    template = yaml.safe_load(Path(share, 'launch', 'moransac.rviz').read_text())
+    config = rviz_config(template, namespace, camera, fixed_frame)
+    handle, path = tempfile.mkstemp(prefix='moransac-', suffix='.rviz')
+    with os.fdopen(handle, 'w') as out:
+        yaml.safe_dump(config, out, sort_keys=False)
+    return Node(package='rviz2', executable='rviz2', name='rviz2', output='screen',
+                arguments=['-d', path])
 
 
 def _nodes(context: LaunchContext) -> list[Action]:
@@ -104,6 +154,9 @@ def _nodes(context: LaunchContext) -> list[Action]:
         ready = _when_ready(replay)  # one handler for both streams: the replay starts once
         actions.append(RegisterEventHandler(OnProcessIO(
             target_action=segmenter, on_stdout=ready, on_stderr=ready)))
+    if arg('rviz').lower() in TRUE:
+        actions.append(_rviz(share, namespace, camera_prefix(
+            arg('camera_namespace'), arg('camera_name')), arg('fixed_frame')))
     return actions
 
 
@@ -125,7 +178,6 @@ def _when_ready(replay: Node):
 
 
 def generate_launch_description() -> LaunchDescription:
-    share = get_package_share_directory(PACKAGE)
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description="The nodes' namespace (their topics are relative)"),
@@ -146,8 +198,8 @@ def generate_launch_description() -> LaunchDescription:
                               'ready, for DDS discovery'),
         DeclareLaunchArgument('rviz', default_value='false',
                               description='Open RViz with clusters, planes and grasp pose'),
+        DeclareLaunchArgument('fixed_frame', default_value=CAMERA_FRAME,
+                              description="RViz's fixed frame (the grid lies in its "
+                              'horizontal plane)'),
         OpaqueFunction(function=_nodes),
-        Node(package='rviz2', executable='rviz2', name='rviz2', output='screen',
-             arguments=['-d', os.path.join(share, 'launch', 'moransac.rviz')],
-             condition=IfCondition(LaunchConfiguration('rviz'))),
     ])

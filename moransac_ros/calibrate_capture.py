@@ -336,16 +336,19 @@ class CalibrateCaptureNode(Node):
         self.setup = setup_from_params(values)
         self.dry_run = self.setup.driver.dry_run
         self.poses = self._poses(values, centre)
-        self.topics = RgbdTopics()
+        relative = RgbdTopics().relative()  # in the node's namespace, remappable with -r
         self._color, self._info = _Latest(), _Latest()
         self._interrupted = threading.Event()
         self._robot = make_robot(self.setup)
         qos = input_qos(values['reliability'])
         overrides = QoSOverridingOptions.with_default_policies()
-        self.create_subscription(Image, self.topics.color, self._color.put, qos,
+        self.create_subscription(Image, relative.color, self._color.put, qos,
                                  qos_overriding_options=overrides)
-        self.create_subscription(CameraInfo, self.topics.camera_info, self._info.put, qos,
+        self.create_subscription(CameraInfo, relative.camera_info, self._info.put, qos,
                                  qos_overriding_options=overrides)
+        self.topics = RgbdTopics(*(self.resolve_topic_name(name) for name in (
+            relative.color, relative.depth, relative.camera_info)), relative.frame_id)
+        """The camera topics as subscribed: resolved in the namespace, remaps applied."""
         driver = self.setup.driver
         where = f' at {driver.ip}' if driver.backend != 'sim' else ''
         self.get_logger().info(

@@ -55,14 +55,15 @@ class BoardCamera:
     """
 
     def __init__(self, domain_id: int, cell: SyntheticCell, robot: SimRobot, *,
-                 camera_info: bool = True, period_s: float = 0.05) -> None:
+                 camera_info: bool = True, period_s: float = 0.05,
+                 prefix: str = '/camera/camera') -> None:
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain_id)
         self._node = Node('fake_realsense', context=self._context)
-        self._color = self._node.create_publisher(Image, '/camera/camera/color/image_raw',
+        self._color = self._node.create_publisher(Image, f'{prefix}/color/image_raw',
                                                   output_qos(depth=1))
         self._info = (self._node.create_publisher(
-            CameraInfo, '/camera/camera/color/camera_info', output_qos(depth=1))
+            CameraInfo, f'{prefix}/color/camera_info', output_qos(depth=1))
             if camera_info else None)
         self._cell, self._robot, self._period_s = cell, robot, period_s
         self._stop = threading.Event()
@@ -95,17 +96,19 @@ class BoardCamera:
 
 
 @contextmanager
-def _capture(cell: SyntheticCell, *, camera_info: bool = True,
+def _capture(cell: SyntheticCell, *, camera_info: bool = True, namespace: str = '',
+             camera_prefix: str = '/camera/camera',
              **params: object) -> Iterator[CalibrateCaptureNode]:
     """The tool on its own context with the sim backend, and a camera publishing to it."""
     domain = _domain_id()
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    node = CalibrateCaptureNode(context=context, parameter_overrides=[
+    node = CalibrateCaptureNode(context=context, namespace=namespace, parameter_overrides=[
         Parameter(name, value=value)
         for name, value in {'robot.backend': 'sim', **params}.items()])
     assert isinstance(node.robot, SimRobot)
-    camera = BoardCamera(domain, cell, node.robot, camera_info=camera_info)
+    camera = BoardCamera(domain, cell, node.robot, camera_info=camera_info,
+                         prefix=camera_prefix)
     try:
         yield node
     finally:
@@ -241,3 +244,24 @@ def test_robot_params_come_from_the_grasp_planner_section_of_a_params_file(
                 Parameter('out', value=str(tmp_path / 'v'))])
     finally:
         context.try_shutdown()
+
+
+def test_a_namespaced_tool_reads_the_camera_in_its_namespace(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    cell = default_cell()
+    # The camera under /cell1 reaches the tool in /cell1; one left at /camera/camera does not.
+    with _capture(cell, namespace='cell1', camera_prefix='/cell1/camera/camera', n=6,
+                  out=str(tmp_path / 'views'), camera_timeout_s=10.0,
+                  board_centre=cell.board_centre_base.tolist()) as node:
+        assert node.topics.camera_info == '/cell1/camera/camera/color/camera_info'
+        assert run(node) == 0
+    stderr = capfd.readouterr().err
+    size = f'camera: {cell.intrinsics.width}x{cell.intrinsics.height}, fx'
+    assert size in stderr, stderr
+    assert 'a capture would stop here' not in stderr, stderr
+    with _capture(cell, namespace='cell1', n=6, out=str(tmp_path / 'views'),
+                  camera_timeout_s=2.0, board_centre=cell.board_centre_base.tolist()) as node:
+        assert run(node) == 0  # a dry run: warns instead of stopping
+    stderr = capfd.readouterr().err
+    assert ('no message on /cell1/camera/camera/color/camera_info or '
+            '/cell1/camera/camera/color/image_raw within 2 s') in stderr, stderr

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NODES = {'segmenter', 'grasp_planner', 'replay'}
 VENDOR = ROOT.parent / 'shared' / 'vendor' / 'ros2-launch-jazzy'
 ARGUMENTS = {'namespace', 'camera_namespace', 'camera_name', 'params_file', 'bag',
-             'use_sim_time', 'replay_delay', 'rviz'}
+             'use_sim_time', 'replay_delay', 'rviz', 'fixed_frame'}
 START_NS = 1_700_000_000_000_000_000
 _DOMAINS = itertools.count()
 
@@ -66,20 +66,77 @@ def test_launch_starts_every_node_with_its_config() -> None:
         assert (ROOT / 'config' / f'{node}.yaml').is_file()
 
 
+def _rviz_template() -> dict:
+    return yaml.safe_load((ROOT / 'launch' / 'moransac.rviz').read_text())
+
+
+def _topics(config: dict) -> dict[str, set[str]]:
+    topics: dict[str, set[str]] = {}
+    for display in config['Visualization Manager']['Displays']:
+        if 'Topic' in display:
+            topics.setdefault(display['Class'].split('/')[-1], set()).add(
+                display['Topic']['Value'])
+    return topics
+
+
 def test_rviz_shows_clusters_planes_and_grasp() -> None:
-    config = yaml.safe_load((ROOT / 'launch' / 'moransac.rviz').read_text())
+    config = _rviz_template()
     displays = config['Visualization Manager']['Displays']
-    topics = {d['Class'].split('/')[-1]: d['Topic']['Value'] for d in displays if 'Topic' in d}
     # The nodes' names are relative; RViz shows them as an un-namespaced launch resolves them.
-    assert topics['PointCloud2'] == '/' + CLUSTERS_TOPIC.lstrip('/')
-    assert topics['MarkerArray'] == '/' + PLANES_TOPIC.lstrip('/')
-    assert topics['Pose'] == '/' + POSE_TOPIC.lstrip('/')
-    assert topics['Marker'] == '/' + MARKER_TOPIC.lstrip('/')
-    assert topics['Image'] == RgbdTopics().color
-    clusters = next(d for d in displays if d['Class'].endswith('PointCloud2'))
-    assert clusters['Channel Name'] == 'label'
-    frame = config['Visualization Manager']['Global Options']['Fixed Frame']
-    assert frame == RgbdTopics().frame_id
+    assert _topics(config) == {
+        'PointCloud2': {'/' + CLUSTERS_TOPIC.lstrip('/')},
+        'MarkerArray': {'/' + PLANES_TOPIC.lstrip('/')},
+        'Pose': {'/' + POSE_TOPIC.lstrip('/')}, 'Marker': {'/' + MARKER_TOPIC.lstrip('/')},
+        'Image': {RgbdTopics().color}}
+    clouds = {d['Name']: d for d in displays if d['Class'].endswith('PointCloud2')}
+    # Shown by default: the camera's colours, so that unassigned points (label 0) are not
+    # coloured like a cluster; the label channel is one click away.
+    shown = [d for d in clouds.values() if d['Enabled']]
+    assert [d['Color Transformer'] for d in shown] == ['RGB8']
+    assert any(d.get('Channel Name') == 'label' and not d['Enabled'] for d in clouds.values())
+    options = config['Visualization Manager']['Global Options']
+    assert options['Fixed Frame'] == RgbdTopics().frame_id
+    # The camera's optical frame has y down: its horizontal plane is XZ.
+    assert next(d for d in displays if d['Class'].endswith('/Grid'))['Plane'] == 'XZ'
+
+
+def _launch_module(tmp_path: Path):
+    """The launch file as a module, imported with the vendored launch."""
+    if _launch_missing() is not None:
+        pytest.skip(_launch_missing())
+    paths = [str(VENDOR), str(_stand_in(tmp_path / 'stand_in'))]
+    sys.path[:0] = paths
+    try:
+        spec = importlib.util.spec_from_file_location(
+            'moransac_launch', ROOT / 'launch' / 'moransac.launch.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    except ImportError as error:  # launch_ros needs modules without wheels here
+        pytest.skip(f'launch file not importable: {error}')
+    finally:
+        for path in paths:
+            sys.path.remove(path)
+    return module
+
+
+def test_rviz_follows_the_launch_namespace_camera_and_frame(tmp_path: Path) -> None:
+    launch = _launch_module(tmp_path)
+    template = _rviz_template()
+    config = launch.rviz_config(template, 'robot1', 'cam/d435', 'base')
+    assert _topics(config) == {
+        'PointCloud2': {'/robot1/moransac/clusters'}, 'MarkerArray': {'/robot1/moransac/planes'},
+        'Pose': {'/robot1/moransac/grasp_pose'}, 'Marker': {'/robot1/moransac/grasp_marker'},
+        'Image': {'/robot1/cam/d435/color/image_raw'}}
+    assert config['Visualization Manager']['Global Options']['Fixed Frame'] == 'base'
+    grid = next(d for d in config['Visualization Manager']['Displays']
+                if d['Class'].endswith('/Grid'))
+    assert grid['Plane'] == 'XY'  # base is z up
+    # An absolute camera prefix stays absolute; no namespace leaves the template's names.
+    absolute = launch.rviz_config(template, 'robot1', '/cam/d435', RgbdTopics().frame_id)
+    assert _topics(absolute)['Image'] == {'/cam/d435/color/image_raw'}
+    assert _topics(launch.rviz_config(template, '', 'camera/camera', RgbdTopics().frame_id)) \
+        == _topics(template)
+    assert template == _rviz_template()  # not changed in place
 
 
 # -- the launch file run for real ------------------------------------------------------------
@@ -133,13 +190,20 @@ def _prefix(tmp_path: Path) -> Path:
         launcher = lib / node
         launcher.write_text(f'#!/bin/sh\nexec {sys.executable} -m moransac_ros.{node} "$@"\n')
         launcher.chmod(0o755)
-    # launch_ros imports composition_interfaces.srv at import time; no wheel exists for it
-    # and only composable nodes use it: a stand-in module.
-    stand_in = tmp_path / 'stand_in' / 'composition_interfaces'
+    _stand_in(tmp_path / 'stand_in')
+    return prefix
+
+
+def _stand_in(folder: Path) -> Path:
+    """
+    launch_ros imports composition_interfaces.srv at import time; no wheel exists for it and
+    only composable nodes use it: a stand-in module in ``folder``.
+    """
+    stand_in = folder / 'composition_interfaces'
     stand_in.mkdir(parents=True)
     (stand_in / '__init__.py').write_text('from . import srv  # noqa: F401\n')
     (stand_in / 'srv.py').write_text('class LoadNode:\n    Request = None\n')
-    return prefix
+    return folder
 
 
 class Launch:
@@ -189,6 +253,13 @@ def _params_file(tmp_path: Path) -> Path:
     return path
 
 
+def _mo_ransac_file(tmp_path: Path) -> Path:
+    """The shipped method and weights, as the segmenter's own YAML sets them (``/**``)."""
+    path = tmp_path / 'mo_ransac.yaml'
+    path.write_text("'/**':\n  ros__parameters:\n    method: mo-ransac\n")
+    return path
+
+
 def _bag(tmp_path: Path, topics: RgbdTopics | None = None) -> list[int]:
     write_rgbd_bag(tmp_path / 'bag', [analytic_frame()] * 3, topics=topics or RgbdTopics(),
                    start_ns=START_NS)
@@ -206,7 +277,7 @@ def _parameter(probe, node: str, name: str):
 
 
 @needs_launch
-def test_launch_replays_a_bag_into_the_segmenter_once_it_is_ready(tmp_path: Path) -> None:
+def test_launch_replays_a_bag_into_mo_ransac_once_it_is_ready(tmp_path: Path) -> None:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import PointCloud2
     from std_srvs.srv import Trigger
@@ -218,7 +289,7 @@ def test_launch_replays_a_bag_into_the_segmenter_once_it_is_ready(tmp_path: Path
     domain = _domain_id()
     topics = {'/moransac/clusters': PointCloud2, '/clock': Clock}
     with Probe(topics, domain) as probe, Launch(tmp_path, domain, {
-            'bag': str(tmp_path / 'bag'), 'params_file': str(_params_file(tmp_path))}) as run:
+            'bag': str(tmp_path / 'bag'), 'params_file': str(_mo_ransac_file(tmp_path))}) as run:
         clouds = probe.received['/moransac/clusters']
         probe.spin_until(lambda: len(clouds) >= 3 or run.process.poll() is not None, 120)
         assert [stamp_to_ns(c.msg.header.stamp) for c in clouds] == stamps, run.log
@@ -241,6 +312,7 @@ def test_launch_replays_a_bag_into_the_segmenter_once_it_is_ready(tmp_path: Path
     # The replay started only after the segmenter's ready line.
     ready = log.index('segmenting ')
     assert ready < log.index('[replay'), log
+    assert ' with mo-ransac (' in log[ready:].split('\n', 1)[0], log
     assert 'replayed' in log, log
 
 
