@@ -14,6 +14,10 @@ without the network (FPS + PostProcess), which needs none."""
 
 METHODS = LEARNED_METHODS + BASELINE_METHODS
 
+DEMO_METHOD_PREFERENCE = ('mo-ransac', 'o3d-patches', 'ops')
+"""The method ``make demo`` uses when none is named: the best one this build can run, by the
+synthetic benchmark in docs/BENCHMARKS.md."""
+
 _VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
              'fps-postprocess': 'fps-postprocess'}
 

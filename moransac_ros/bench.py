@@ -32,7 +32,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
 from moransac_core.bag import RgbdTopics
-from moransac_core.commands import DEMO_FRAMES
+from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_ros.conversions import numpy_to_image, stamp_to_ns
 from moransac_ros.demo import lab_frames
 from moransac_ros.harness import NodeProcess, Probe, Progress, Received

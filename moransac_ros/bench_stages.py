@@ -29,9 +29,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from moransac_core.benchmarks import markdown, resolution_frames
-from moransac_core.commands import DEMO_FRAMES
 from moransac_core.grasp import summarize_clusters
-from moransac_core.io.datasets import iter_frames
+from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
 from moransac_core.io.frames import Frame
 from moransac_core.methods import make_segmenter
 from moransac_core.pipeline import PipelineConfig, segment_frame

@@ -37,10 +37,11 @@ from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from moransac_core.bag import RgbdTopics, write_rgbd_bag
-from moransac_core.commands import DEMO_FRAMES, DEMO_METHOD_PREFERENCE
 from moransac_core.errors import FrameError, MethodUnavailableError
 from moransac_core.grasp import summarize_clusters
+from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_core.io.frames import Frame
+from moransac_core.methods import DEMO_METHOD_PREFERENCE
 from moransac_core.visualize import overlay, save_png, side_by_side
 from moransac_ros.conversions import pointcloud2_to_array, stamp_to_ns
 from moransac_ros.harness import NodeProcess, Probe, Progress, Received

@@ -37,7 +37,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 @pytest.mark.parametrize('args, status, text', [
     (['segment', '{good}', '--method', 'nope', '--out', '{root}/o'], 2, 'invalid choice'),
     (['segment', '{good}', '--method', 'ops', '--out', '{root}/o', '--num-points', 'abc'], 2,
-     "invalid _positive_int value: 'abc'"),
+     "expected a positive integer, got 'abc'"),
     (['segment', '{good}', '--method', 'ops', '--out', '{root}/o', '--num-points', '-5'], 2,
      'expected a positive integer, got -5'),
     (['segment', '{good}', '--method', 'ops', '--out', '{root}/o', '--sample-seed', '-1'], 2,
@@ -60,7 +60,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (['synth', '--n', '0', '--out', '{root}/s'], 2, 'expected a positive integer, got 0'),
     (['demo', '--frames', '{root}/nothing', '--out', '{root}/demo'], 2,
      'no such file or directory'),
-    (['grasp-bench', '--rounds', 'x'], 2, 'invalid _positive_int'),
+    (['grasp-bench', '--rounds', 'x'], 2, "expected a positive integer, got 'x'"),
 ])
 def test_bad_arguments_give_one_error_line(files: dict, args: list[str], status: int,
                                            text: str) -> None:

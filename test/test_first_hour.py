@@ -21,10 +21,9 @@ from helpers import analytic_frame
 from helpers import run_cli as run
 
 import moransac_core
-from moransac_core.commands import DEMO_FRAMES
 from moransac_core.errors import FrameError
 from moransac_core.grasp import GraspConfig, select_grasp
-from moransac_core.io.datasets import iter_frame_paths
+from moransac_core.io.datasets import DEMO_FRAMES, iter_frame_paths
 from moransac_core.io.frames import Frame, frame_from_arrays, load_frame, save_frame
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,7 +69,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_installed_bench_lab_runs_outside_the_checkout(installed: Path, tmp_path: Path) -> None:
     env = {**os.environ, 'PYTHONPATH': str(installed)}
     where = subprocess.run(
-        [sys.executable, '-c', 'from moransac_core.commands import DEMO_FRAMES; '
+        [sys.executable, '-c', 'from moransac_core.io.datasets import DEMO_FRAMES; '
          'print(DEMO_FRAMES)'], cwd=tmp_path, env=env, capture_output=True, text=True,
         check=True)
     frames = Path(where.stdout.strip())

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from moransac_core.cli import build_parser, main
+from moransac_core.commands.grasp_bench import build_rows, mixes_to_run
 from moransac_core.errors import ConfigError
-from moransac_core.grasp_bench.command import build_rows, mixes_to_run
 from moransac_core.grasp_bench.pickers import (
     LabelPicker,
     NormalStdPicker,

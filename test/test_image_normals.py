@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from moransac_core.commands import DEMO_FRAMES
 from moransac_core.geometry.cloud import rgbd_to_cloud
 from moransac_core.geometry.image_normals import image_normals, image_normals_reference
-from moransac_core.io.datasets import load_png_pair
+from moransac_core.io.datasets import DEMO_FRAMES, load_png_pair
 from moransac_core.jit import NO_JIT_ENV
 
 F_PX = 500.0

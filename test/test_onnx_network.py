@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from moransac_core.commands import DEMO_FRAMES
 from moransac_core.errors import ConfigError
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
 from moransac_core.inference.onnx_network import onnxruntime_version
-from moransac_core.io.datasets import load_png_pair
+from moransac_core.io.datasets import DEMO_FRAMES, load_png_pair
 from moransac_core.pipeline import PipelineConfig, prepare_cloud
 
 needs_ort = pytest.mark.skipif(onnxruntime_version() is None,

@@ -15,7 +15,7 @@ Hand-eye calibration of the wrist camera (``T_tcp_cam``) with a ChArUco board,
   ``config/robot.yaml``, in place.
 * :mod:`~moransac_core.calibration.touch_off`: the touch-off check.
 * :mod:`~moransac_core.calibration.synthetic`: boards rendered at known poses (tests, demo).
-* :mod:`~moransac_core.calibration.command`: the sub-commands.
+* :mod:`moransac_core.commands.calibrate`: the sub-commands (``moransac calibrate``).
 
 OpenCV (``cv2.aruco``, 4.8 or later) is imported only where it is used.
 """

@@ -56,6 +56,7 @@ from moransac_core.errors import FrameError
 from moransac_core.io.frames import Frame, frame_from_arrays, load_frame
 
 __all__ = [
+    'DEMO_FRAMES',
     'LAYOUTS',
     'PLANE_LABEL_DIR',
     'PRIMESENSE_DEFAULT_K',
@@ -76,6 +77,9 @@ __all__ = [
 _LOG = logging.getLogger(__name__)
 
 LAYOUTS = ('npz', 'npz_dir', 'png_pairs', 'ocid', 'osd')
+DEMO_FRAMES = Path(__file__).resolve().parents[1] / 'data' / 'lab_tabletop'
+"""The bundled lab frames (package data, with their MIT LICENSE; ``data/lab_tabletop`` in the
+checkout links here): the default of ``demo`` and ``bench``, from any working directory."""
 PLANE_LABEL_DIR = 'plane_labels'
 PRIMESENSE_DEFAULT_K = np.array([[525.0, 0.0, 319.5], [0.0, 525.0, 239.5], [0.0, 0.0, 1.0]])
 MM_TO_M = 0.001

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -31,45 +30,15 @@ from moransac_core.calibration.hand_eye import (
     detect_views,
     solve_hand_eye,
 )
+from moransac_core.commands.args import float_triple, positive_float, positive_int
 from moransac_core.errors import ConfigError
 
-__all__ = ['add_arguments', 'board_spec_from_args', 'float_triple', 'positive_float',
-           'positive_int', 'run']
+__all__ = ['HELP', 'NAME', 'add_arguments', 'board_spec_from_args', 'run']
+
+NAME = 'calibrate'
+HELP = 'hand-eye calibration of the wrist camera with a ChArUco board (docs/HAND_EYE.md)'
 
 _DEFAULT_ROBOT_CONFIG = Path('config/robot.yaml')
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an int > 0."""
-    try:
-        value = int(text)
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from error
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text}')
-    return value
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}') from error
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text}')
-    return value
-
-
-def float_triple(text: str) -> tuple[float, float, float]:
-    """argparse type: ``x,y,z``, three finite numbers."""
-    try:
-        values = tuple(float(v) for v in text.split(','))
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f'expected x,y,z numbers, got {text!r}') from error
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'expected three finite numbers x,y,z, got {text!r}')
-    return values[0], values[1], values[2]
 
 
 def _add_board_options(parser: argparse.ArgumentParser) -> None:

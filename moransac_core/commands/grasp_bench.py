@@ -6,12 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from moransac_core.cli import _positive_int, _split_list  # the command line's own types
+from moransac_core.commands.args import non_negative_int, positive_int, split_list
 from moransac_core.errors import ConfigError
 from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD_METHOD
 
-__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'MIX_CHOICES', 'NORMAL_STD', 'add_arguments',
-           'build_rows', 'mixes_to_run', 'run']
+__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'HELP', 'MIX_CHOICES', 'NAME', 'NORMAL_STD',
+           'add_arguments', 'build_rows', 'mixes_to_run', 'run']
+
+NAME = 'grasp-bench'
+HELP = 'simulated suction grasp benchmark (Tables II and III of the paper)'
 
 NORMAL_STD = NORMAL_STD_METHOD
 """SuctionNet-1Billion's training-free baseline (``normal_std.py``); it has no strategy."""
@@ -41,12 +44,6 @@ def _suffixed(path: Path, mix: str) -> Path:
     return path.with_name(f'{path.stem}-{mix}{path.suffix}')
 
 
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected a non-negative integer, got {text}')
-    return value
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac grasp-bench`` to ``parser``."""
@@ -54,28 +51,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from moransac_core.grasp_bench.cup import CupConfig
     from moransac_core.pipeline import PipelineConfig
 
-    parser.add_argument('--rounds', type=_positive_int, default=10, help='rounds per method')
-    parser.add_argument('--boxes', type=_non_negative_int, default=5,
+    parser.add_argument('--rounds', type=positive_int, default=10, help='rounds per method')
+    parser.add_argument('--boxes', type=non_negative_int, default=5,
                         help='boxes (planar objects) per round')
-    parser.add_argument('--cylinders', type=_non_negative_int, default=2,
+    parser.add_argument('--cylinders', type=non_negative_int, default=2,
                         help='cans (curved objects) per round')
     parser.add_argument('--mix', choices=MIX_CHOICES, default='standard',
                         help='scene mix: standard (the usual rounds), hard (every round has a '
                         'row of touching boxes, an identical pair, two cans with close caps '
                         'and a flat box) or both (two tables, hard first; --json and --plot '
                         'get -hard and -standard suffixes)')
-    parser.add_argument('--methods', type=_split_list, default=list(DEFAULT_METHODS),
+    parser.add_argument('--methods', type=split_list, default=list(DEFAULT_METHODS),
                         help='comma-separated, from segmentation methods, '
                         f'{NORMAL_STD} and {GROUND_TRUTH} (default: '
                         f'{",".join(DEFAULT_METHODS)})')
-    parser.add_argument('--strategies', type=_split_list, default=list(STRATEGIES),
+    parser.add_argument('--strategies', type=split_list, default=list(STRATEGIES),
                         help='target selection strategies of the segmentation methods '
                         f'(default: {",".join(STRATEGIES)})')
-    parser.add_argument('--seed', type=_non_negative_int, default=0,
+    parser.add_argument('--seed', type=non_negative_int, default=0,
                         help='series seed of the round scenes and render noise')
     parser.add_argument('--cup-radius-m', type=float, default=CupConfig().radius_m,
                         help='suction cup rim radius, for the judge and every picker')
-    parser.add_argument('--num-points', type=_positive_int,
+    parser.add_argument('--num-points', type=positive_int,
                         default=PipelineConfig().num_points,
                         help='points sampled per frame for the segmentation methods')
     parser.add_argument('--json', type=Path, default=None, help='write every attempt as JSON')
