@@ -61,8 +61,8 @@ def running_emulator(time_scale: float, contact_z_m: float = 0.05) -> Iterator[o
 
     import pytest
 
-    from moransac_core.robot.emulator import EmulatorConfig, EmulatorPortError, VacuumModel
-    from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
+    from moransac_core.testing.ur_emulator import EmulatorConfig, EmulatorPortError, VacuumModel
+    from moransac_core.testing.ur_emulator.process import EmulatorProcess, port_lock
 
     if importlib.util.find_spec('rtde_control') is None:  # find, never import, ur_rtde here
         pytest.skip('ur_rtde is not installed')

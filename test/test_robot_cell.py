@@ -27,7 +27,7 @@ from moransac_core.robot import (
     SafeguardStopError,
     make_robot,
 )
-from moransac_core.robot.emulator.process import EmulatorProcess
+from moransac_core.testing.ur_emulator.process import EmulatorProcess
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -22,14 +22,14 @@ from typing import Any
 import pytest
 from helpers import running_emulator
 
-from moransac_core.robot.emulator.process import EmulatorProcess
-from moransac_core.robot.emulator.protocol import (
+from moransac_core.robot.ur_rtde_robot import probe_controller
+from moransac_core.testing.ur_emulator.process import EmulatorProcess
+from moransac_core.testing.ur_emulator.protocol import (
     PackageReader,
     pack_package,
     pack_values,
     unpack_values,
 )
-from moransac_core.robot.ur_rtde_robot import probe_controller
 
 HOST = '127.0.0.1'
 START = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]

@@ -24,11 +24,11 @@ from typing import Any
 import pytest
 from test_robot_emulator import bounded, construct, disconnect, wait
 
-from moransac_core.robot.emulator.model import LinearMove, VacuumModel
-from moransac_core.robot.emulator.process import EmulatorProcess, port_lock
-from moransac_core.robot.emulator.server import EmulatorConfig, EmulatorPortError
 from moransac_core.robot.errors import RobotTimeoutError
 from moransac_core.robot.ur_rtde_robot import probe_controller
+from moransac_core.testing.ur_emulator.model import LinearMove, VacuumModel
+from moransac_core.testing.ur_emulator.process import EmulatorProcess, port_lock
+from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError
 
 __all__: list[str] = []
 
@@ -125,6 +125,18 @@ def _pose_at(em: EmulatorProcess, t: float) -> list[float]:
     raise AssertionError('no movel')
 
 
+def _cruising(em: EmulatorProcess, ramp_s: float, timeout_s: float = 5.0) -> None:
+    """
+    Wait until the last movel has run ``ramp_s`` emulator seconds and a margin (it reaches
+    the controller some ticks after moveL returns, more on a loaded machine).
+    """
+    def past_ramp() -> bool:
+        moves = [t for command, _, t in em.get('commands') if command == 'movel']
+        return bool(moves) and em.call('now') - moves[-1] >= ramp_s + 10 * TICK_S
+
+    assert wait(past_ramp, timeout_s), 'the move did not start'
+
+
 def _rest(em: EmulatorProcess, timeout_s: float = 5.0) -> list[float]:
     assert wait(lambda: not em.get('moving'), timeout_s), 'the arm did not come to rest'
     return em.get('tcp_pose')
@@ -153,7 +165,7 @@ def test_stopl_brakes_along_the_path(cb3: EmulatorProcess, decel: float) -> None
     try:
         speed = 0.25
         assert bounded(control.moveL, FAR, speed, 1.2, True)
-        time.sleep(0.5 / TIME_SCALE)  # at cruise speed (the ramp takes 0.21 s)
+        _cruising(cb3, speed / 1.2)  # at cruise speed (the ramp takes 0.21 s)
         bounded(control.stopL, decel, True)  # asynchronous: returns while it brakes
         assert cb3.get('moving'), 'the arm froze instead of braking'
         (_, t_stop) = _last(cb3, 'stopl')
@@ -506,6 +518,6 @@ def test_a_wall_clock_watchdog_counts_wall_seconds(e_series: EmulatorProcess) ->
 
 
 def test_config_round_trips_to_the_child() -> None:
-    from moransac_core.robot.emulator.process import config_from_json, config_to_json
+    from moransac_core.testing.ur_emulator.process import config_from_json, config_to_json
 
     assert asdict(config_from_json(config_to_json(E_SERIES))) == asdict(E_SERIES)

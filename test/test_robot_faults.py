@@ -47,8 +47,8 @@ def _setup(**driver: Any) -> Any:
 def run_scenario(name: str) -> None:
     """Run one fault (or ``'none'``) and what followed; print what happened as JSON, exit."""
     from moransac_core.robot import PickController, UrRtdeRobot
-    from moransac_core.robot.emulator import EmulatorConfig, VacuumModel
-    from moransac_core.robot.emulator.process import EmulatorProcess
+    from moransac_core.testing.ur_emulator import EmulatorConfig, VacuumModel
+    from moransac_core.testing.ur_emulator.process import EmulatorProcess
 
     setup = _setup()
     config = EmulatorConfig(time_scale=TIME_SCALE, vacuum=VacuumModel(contact_z_m=0.05))
@@ -109,7 +109,7 @@ def run_scenario(name: str) -> None:
 
 def _child(name: str, timeout_s: float = 40.0) -> dict[str, Any]:
     pytest.importorskip('rtde_control')
-    from moransac_core.robot.emulator.process import port_lock
+    from moransac_core.testing.ur_emulator.process import port_lock
 
     with port_lock(60.0) as locked:
         if not locked:

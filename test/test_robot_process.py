@@ -45,7 +45,7 @@ from moransac_core.robot import (
     VacuumError,
     make_robot,
 )
-from moransac_core.robot.emulator.process import EmulatorProcess
+from moransac_core.testing.ur_emulator.process import EmulatorProcess
 
 OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]
 FAKE = RobotConfig(backend='ur_rtde', ip='127.0.0.1', dry_run=False, connect_timeout_s=0.3,

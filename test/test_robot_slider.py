@@ -19,7 +19,7 @@ from helpers import running_emulator
 from test_robot_faults import APPROACH_CAM, POINT_CAM, _setup
 
 from moransac_core.robot import PickController, RobotTimeoutError, make_robot
-from moransac_core.robot.emulator.process import EmulatorProcess
+from moransac_core.testing.ur_emulator.process import EmulatorProcess
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -24,7 +24,7 @@ from helpers import running_emulator
 from std_msgs.msg import String
 from test_ros_grasp_services import Cell
 
-from moransac_core.robot.emulator.process import EmulatorProcess
+from moransac_core.testing.ur_emulator.process import EmulatorProcess
 from moransac_ros.harness import NodeProcess, Probe
 
 OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]  # config/robot.yaml, the emulator's start pose

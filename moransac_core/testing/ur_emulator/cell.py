@@ -3,7 +3,7 @@ The control script commands of a cell beyond ``movel`` / ``stopl``: the TCP offs
 payload, the RTDE watchdog, contact (``moveUntilContact``, contact detection, ``toolContact``)
 and the force a surface pushes back with.
 
-:class:`CellMixin` is a part of :class:`~moransac_core.robot.emulator.server.UrEmulator`. It
+:class:`CellMixin` is a part of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`. It
 follows the ``rtde_control`` script ur_rtde 1.6.5 uploads (its command numbers, the registers
 each reads and writes) *for the controller version the emulator reports*: ur_rtde strips the
 lines marked for newer controllers before the upload, so on a CB3 (3.x) ``moveUntilContact``,
@@ -19,9 +19,9 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from moransac_core.robot.emulator.host import EmulatorHost
-from moransac_core.robot.emulator.model import LinearMove
-from moransac_core.robot.emulator.motion import SpeedMove, pose_inv, pose_trans
+from moransac_core.testing.ur_emulator.host import EmulatorHost
+from moransac_core.testing.ur_emulator.model import LinearMove
+from moransac_core.testing.ur_emulator.motion import SpeedMove, pose_inv, pose_trans
 
 if TYPE_CHECKING:
     pass

@@ -1,6 +1,6 @@
 """
-:class:`EmulatorProcess`: a :class:`~moransac_core.robot.emulator.server.UrEmulator` in a child
-process, driven over a pipe.
+:class:`EmulatorProcess`: a :class:`~moransac_core.testing.ur_emulator.server.UrEmulator` in a
+child process, driven over a pipe.
 
 Why a process: ur_rtde's Python constructors (``RTDEReceiveInterface(...)`` and the others)
 hold the GIL while they connect and handshake, so an emulator in the same interpreter cannot
@@ -24,8 +24,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from moransac_core.robot.emulator.model import VacuumModel
-from moransac_core.robot.emulator.server import EmulatorConfig, EmulatorPortError
+from moransac_core.testing.ur_emulator.model import VacuumModel
+from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError
 
 __all__ = ['EmulatorProcess', 'port_lock', 'serve_stdio']
 
@@ -92,7 +92,7 @@ def serve_stdio(config: EmulatorConfig) -> int:
     Run an emulator and answer JSON requests ``[verb, name, args]``, one a line on stdin,
     with ``[status, value]`` lines on stdout, until stdin closes or ``["stop", "", []]``.
     """
-    from moransac_core.robot.emulator.server import UrEmulator
+    from moransac_core.testing.ur_emulator.server import UrEmulator
 
     def answer(status: str, value: Any) -> None:
         sys.stdout.write(json.dumps([status, value]) + '\n')
@@ -132,7 +132,7 @@ class EmulatorProcess:
 
     Parameters
     ----------
-    config : passed to the child's :class:`~moransac_core.robot.emulator.server.UrEmulator`.
+    config : passed to the child's :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`.
     start_timeout_s : how long the child may take to import and bind.
     log_level : the child's logging level.
 
@@ -161,7 +161,7 @@ class EmulatorProcess:
 
     def start(self) -> None:
         """Start the child and wait until it listens; EmulatorPortError when a port is taken."""
-        command = [sys.executable, '-m', 'moransac_core.robot.emulator', '--serve-stdio',
+        command = [sys.executable, '-m', 'moransac_core.testing.ur_emulator', '--serve-stdio',
                    config_to_json(self.config), '--log-level', str(self.log_level)]
         self._process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          text=True, bufsize=1)

@@ -1,9 +1,9 @@
 """
-Safety stops and link faults beyond those of :mod:`~moransac_core.robot.emulator.server`: the
+Safety stops and link faults beyond those of :mod:`~moransac_core.testing.ur_emulator.server`: the
 safeguard stop, the emergency stop, arbitrary safety bits, a controller that stalls after
 answering the port probe, and inputs the controller stops seeing.
 
-:class:`FaultsMixin` is a part of :class:`~moransac_core.robot.emulator.server.UrEmulator`; it
+:class:`FaultsMixin` is a part of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`; it
 only reads and changes the emulator's state under its lock.
 
 What a real CB3 (PolyScope 3.x) does, and what the emulator does alike:
@@ -26,10 +26,10 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
-from moransac_core.robot.emulator.host import EmulatorHost
-from moransac_core.robot.emulator.model import LinearMove
-from moransac_core.robot.emulator.motion import SpeedMove
-from moransac_core.robot.emulator.safety import STOP_BITS, SafetyBit
+from moransac_core.testing.ur_emulator.host import EmulatorHost
+from moransac_core.testing.ur_emulator.model import LinearMove
+from moransac_core.testing.ur_emulator.motion import SpeedMove
+from moransac_core.testing.ur_emulator.safety import STOP_BITS, SafetyBit
 
 if TYPE_CHECKING:
     pass

@@ -2,7 +2,7 @@
 The emulated controller's state: the arm's pose and its linear moves, IO, registers, safety
 bits, and the suction cup's vacuum sensor.
 
-Pure Python; :class:`~moransac_core.robot.emulator.server.UrEmulator` holds one
+Pure Python; :class:`~moransac_core.testing.ur_emulator.server.UrEmulator` holds one
 :class:`ControllerState` under its lock and advances it from its tick thread.
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from moransac_core.robot.emulator.motion import BrakingMove, SpeedMove, brake
-from moransac_core.robot.emulator.safety import (
+from moransac_core.testing.ur_emulator.motion import BrakingMove, SpeedMove, brake
+from moransac_core.testing.ur_emulator.safety import (
     RobotMode,
     RuntimeState,
     SafetyBit,

@@ -1,7 +1,7 @@
 """
-What the emulator's mixins (:mod:`~moransac_core.robot.emulator.cell`,
-:mod:`~moransac_core.robot.emulator.faults`) use of the
-:class:`~moransac_core.robot.emulator.server.UrEmulator` they are part of: declared once.
+What the emulator's mixins (:mod:`~moransac_core.testing.ur_emulator.cell`,
+:mod:`~moransac_core.testing.ur_emulator.faults`) use of the
+:class:`~moransac_core.testing.ur_emulator.server.UrEmulator` they are part of: declared once.
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from moransac_core.robot.emulator.model import ControllerState
+from moransac_core.testing.ur_emulator.model import ControllerState
 
 if TYPE_CHECKING:
-    from moransac_core.robot.emulator.server import EmulatorConfig
+    from moransac_core.testing.ur_emulator.server import EmulatorConfig
 
 __all__ = ['EmulatorHost']
 

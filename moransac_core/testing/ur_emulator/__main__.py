@@ -1,7 +1,7 @@
 """
-Run a :class:`~moransac_core.robot.emulator.UrEmulator` by hand, until Ctrl-C.
+Run a :class:`~moransac_core.testing.ur_emulator.UrEmulator` by hand, until Ctrl-C.
 
-``python -m moransac_core.robot.emulator`` listens on 127.0.0.1 (RTDE 30004, dashboard 29999,
+``python -m moransac_core.testing.ur_emulator`` listens on 127.0.0.1 (RTDE 30004, dashboard 29999,
 script 30002/30003); point the grasp_planner at it with ``robot.backend: ur_rtde``,
 ``robot.ip: 127.0.0.1`` (and ``dry_run: false`` to let the emulated arm move).
 """
@@ -12,13 +12,13 @@ import argparse
 import logging
 import time
 
-from moransac_core.robot.emulator.model import VacuumModel
-from moransac_core.robot.emulator.server import EmulatorConfig, EmulatorPortError, UrEmulator
+from moransac_core.testing.ur_emulator.model import VacuumModel
+from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError, UrEmulator
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the options, serve until interrupted; 2 when a port is taken."""
-    parser = argparse.ArgumentParser(prog='python -m moransac_core.robot.emulator',
+    parser = argparse.ArgumentParser(prog='python -m moransac_core.testing.ur_emulator',
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('--host', default='127.0.0.1')
     parser.add_argument('--time-scale', type=float, default=1.0,
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         logging.INFO if args.verbose else logging.WARNING)
     logging.basicConfig(level=level, format='emulator %(asctime)s %(levelname)s %(message)s')
     if args.serve_stdio is not None:
-        from moransac_core.robot.emulator.process import config_from_json, serve_stdio
+        from moransac_core.testing.ur_emulator.process import config_from_json, serve_stdio
 
         return serve_stdio(config_from_json(args.serve_stdio))
     vacuum = VacuumModel(contact_z_m=args.contact_z, never=args.vacuum_never,

@@ -10,8 +10,8 @@ registers) with ``movel`` and ``stopl`` moving the TCP linearly in the emulator'
 injects faults: :meth:`UrEmulator.drop_connection`, :meth:`UrEmulator.stop_answering`,
 :meth:`UrEmulator.set_protective_stop`, and the vacuum faults of :class:`VacuumModel`. The
 safeguard and emergency stops, a stall after the port probe and frozen inputs are in
-:mod:`~moransac_core.robot.emulator.faults`; the TCP offset, payload, watchdog and contact
-commands in :mod:`~moransac_core.robot.emulator.cell`.
+:mod:`~moransac_core.testing.ur_emulator.faults`; the TCP offset, payload, watchdog and contact
+commands in :mod:`~moransac_core.testing.ur_emulator.cell`.
 
 Every socket is served by a daemon thread; nothing runs until :meth:`UrEmulator.start` (or
 ``with UrEmulator() as emulator:``), and :meth:`UrEmulator.stop` closes everything.
@@ -30,17 +30,17 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from types import TracebackType
 
-from moransac_core.robot.emulator import protocol as rtde
-from moransac_core.robot.emulator.cell import CellMixin
-from moransac_core.robot.emulator.faults import FaultsMixin
-from moransac_core.robot.emulator.model import (
+from moransac_core.testing.ur_emulator import protocol as rtde
+from moransac_core.testing.ur_emulator.cell import CellMixin
+from moransac_core.testing.ur_emulator.faults import FaultsMixin
+from moransac_core.testing.ur_emulator.model import (
     CONFIGURABLE_BIT_OFFSET,
     TOOL_BIT_OFFSET,
     ControllerState,
     LinearMove,
     VacuumModel,
 )
-from moransac_core.robot.emulator.safety import (
+from moransac_core.testing.ur_emulator.safety import (
     ROBOT_MODE_NAMES,
     SAFETY_MODE_NAMES,
     RobotMode,
