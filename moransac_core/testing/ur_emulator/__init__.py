@@ -16,10 +16,15 @@ never reached or lost). See docs/UR_EMULATOR.md.
   pose algebra.
 * :mod:`~moransac_core.testing.ur_emulator.safety`: safety bits and modes, robot modes, runtime
   states.
-* :mod:`~moransac_core.testing.ur_emulator.faults`: safeguard and emergency stops, safety bits, a
-  stall after the probe, frozen inputs.
+* :mod:`~moransac_core.testing.ur_emulator.faults`: the fault layer: a dropped or silent link,
+  protective, safeguard and emergency stops, safety bits, a stall after the probe, frozen
+  inputs, vacuum faults, registers in use, the speed slider.
 * :mod:`~moransac_core.testing.ur_emulator.cell`: TCP offset, payload, watchdog, contact, force.
-* :mod:`~moransac_core.testing.ur_emulator.server`: :class:`UrEmulator`, :class:`EmulatorConfig`.
+* :mod:`~moransac_core.testing.ur_emulator.rtde_server`, :mod:`~.dashboard`, :mod:`~.script`:
+  one server a protocol (RTDE, the dashboard, URScript and the control script model), over
+  :mod:`~moransac_core.testing.ur_emulator.client` connections.
+* :mod:`~moransac_core.testing.ur_emulator.server`: :class:`UrEmulator` (ports, threads, the
+  tick loop, what tests read), :class:`EmulatorConfig`.
 
 Run one by hand with ``python -m moransac_core.testing.ur_emulator``. Nothing here imports
 ur_rtde, and nothing runs at import.

@@ -1,7 +1,9 @@
 """
-Safety stops and link faults beyond those of :mod:`~moransac_core.testing.ur_emulator.server`: the
-safeguard stop, the emergency stop, arbitrary safety bits, a controller that stalls after
-answering the port probe, and inputs the controller stops seeing.
+The emulator's fault layer: a dropped or silent link, the protective, safeguard and emergency
+stops, arbitrary safety bits, a controller that stalls after answering the port probe, inputs
+the controller stops seeing, vacuum faults, input registers another adapter holds, and the
+pendant's speed slider; :meth:`FaultsMixin.fault_on_move` injects any of them part way
+through a move.
 
 :class:`FaultsMixin` is a part of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`; it
 only reads and changes the emulator's state under its lock.
@@ -24,6 +26,8 @@ What a real CB3 (PolyScope 3.x) does, and what the emulator does alike:
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from moransac_core.testing.ur_emulator.host import EmulatorHost
@@ -42,7 +46,7 @@ _CATEGORY_0_BITS = 1 << SafetyBit.VIOLATION | 1 << SafetyBit.FAULT
 
 
 class FaultsMixin(EmulatorHost):
-    """Safeguard and emergency stops, safety bits, a stall after the probe, frozen inputs."""
+    """Every fault the emulator injects, and the safety stops' model."""
 
 
     def _init_faults(self) -> None:
@@ -236,3 +240,83 @@ class FaultsMixin(EmulatorHost):
         with self.lock:
             self._inputs_frozen = bool(on)
         log.warning('UR emulator: inputs %s', 'frozen' if on else 'applied again')
+
+    def drop_connection(self, refuse_s: float = 0.0) -> None:
+        """
+        Close every client connection at once, as a pulled cable does; the control script
+        and a move in progress go on, as on a real controller. New connections are accepted
+        and closed at once for ``refuse_s`` wall seconds.
+        """
+        self._refuse_until = time.monotonic() + refuse_s
+        for client in list(self._clients):
+            client.close()
+        log.warning('UR emulator: every connection dropped (refusing for %.3g s)', refuse_s)
+
+    def stop_answering(self) -> None:
+        """Keep every socket open but send nothing (no data, no replies) until resume()."""
+        self._silent = True
+        log.warning('UR emulator: stopped answering')
+
+    def resume(self) -> None:
+        """Answer again after :meth:`stop_answering`, and accept connections again."""
+        self._silent = False
+        self._refuse_until = 0.0
+
+    def set_protective_stop(self, on: bool = True) -> None:
+        """
+        Enter a protective stop: the arm stops where it is, the control script stops (a new
+        upload or a reconnect starts it again), outputs keep their level. ``on=False``
+        clears it, as ``unlock protective stop`` on the dashboard does.
+        """
+        with self.lock:
+            state = self.state
+            if on:
+                state.safety.protective = True
+                self._stop_program(self.now(), None, 'protective_stop')
+            else:
+                state.safety.protective = False
+        log.warning('UR emulator: protective stop %s', 'set' if on else 'cleared')
+
+    def on_move(self, number: int, fraction: float, action: Callable[[], None]) -> None:
+        """
+        Call ``action`` (from the tick thread) when move ``number`` (1-based, counted from
+        now on) has covered ``fraction`` of its path: e.g. ``emulator.drop_connection``.
+        """
+        with self.lock:
+            self._move_hooks.append((self._move_count + number, float(fraction), action))
+
+    def fault_on_move(self, number: int, fraction: float, fault: str) -> None:
+        """
+        Inject ``fault`` (``'drop'``, ``'silent'``, ``'protective_stop'``,
+        ``'safeguard_stop'``, ``'emergency_stop'`` or ``'freeze_inputs'``) when move
+        ``number`` (1-based, counted from now on) has covered ``fraction`` of its path.
+        """
+        actions = {'drop': self.drop_connection, 'silent': self.stop_answering,
+                   'protective_stop': self.set_protective_stop,
+                   'safeguard_stop': self.set_safeguard_stop,
+                   'emergency_stop': self.set_emergency_stop,
+                   'freeze_inputs': self.freeze_inputs}
+        if fault not in actions:
+            raise ValueError(f'fault must be one of {", ".join(actions)}, got {fault!r}')
+        self.on_move(number, fraction, actions[fault])
+
+    def set_vacuum(self, never: bool = False, lost_after_s: float | None = None,
+                   contact_z_m: float | None = None) -> None:
+        """Change the vacuum faults (and the contact height) from now on."""
+        with self.lock:
+            vacuum = self.config.vacuum
+            vacuum.never, vacuum.lost_after_s = bool(never), lost_after_s
+            if contact_z_m is not None:
+                vacuum.contact_z_m = float(contact_z_m)
+
+    def set_registers_in_use(self, on: bool = True) -> None:
+        """Answer every input-register setup with ``IN_USE``, as a controller whose
+        EtherNet/IP, PROFINET or MODBUS adapter (or another RTDE client) holds them."""
+        with self.lock:
+            self._registers_in_use = bool(on)
+
+    def set_speed_slider(self, fraction: float) -> None:
+        """Set the pendant's speed slider (0-1): moves run at that fraction of their speed,
+        also the one under way, and RTDE reports it as ``target_speed_fraction``."""
+        with self.lock:
+            self.state.speed_slider = min(1.0, max(0.0, float(fraction)))

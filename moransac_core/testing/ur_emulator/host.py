@@ -1,6 +1,6 @@
 """
-What the emulator's mixins (:mod:`~moransac_core.testing.ur_emulator.cell`,
-:mod:`~moransac_core.testing.ur_emulator.faults`) use of the
+What the emulator's mixins (the rtde_server, dashboard, script, cell and faults modules) use
+of the
 :class:`~moransac_core.testing.ur_emulator.server.UrEmulator` they are part of: declared once.
 """
 
