@@ -97,9 +97,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from moransac_core.config_checks import fail, is_int, is_number
-from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
+from moransac_core.geometry.planes import (
+    INVALID_PLANE,
+    fit_plane_svd,
+    is_degenerate,
+    planes_from_moments,
+)
 from moransac_core.jit import kernel
-from moransac_core.ransac import INVALID_PLANE
 
 __all__ = [
     'MergeConfig',
@@ -107,10 +111,6 @@ __all__ = [
     'merge_clusters',
     'merge_clusters_naive',
 ]
-
-_DEGENERATE_RATIO = 1e-12
-"""Point sets whose second-smallest covariance eigenvalue is below this fraction of the
-largest are collinear: their least-squares plane is :data:`INVALID_PLANE`."""
 
 _BRUTE_FORCE_PAIRS = 1 << 14
 """Minimum distances over fewer point pairs than this are computed without a kd-tree."""
@@ -250,17 +250,6 @@ def _canonical(parent: np.ndarray, planes: dict[int, np.ndarray],
         group[k] = group[root[k]]
     out = np.array([planes.get(r, input_planes[r]) for r in reps]).reshape(-1, 4)
     return MergeResult(group, out, count - len(reps))
-
-
-def _plane_from_covariance(centroid: np.ndarray, covariance: np.ndarray,
-                           count: int) -> np.ndarray:
-    if count < 3:
-        return INVALID_PLANE.copy()
-    values, vectors = np.linalg.eigh(covariance)
-    if values[1] <= _DEGENERATE_RATIO * max(values[2], 1e-300):
-        return INVALID_PLANE.copy()
-    normal = vectors[:, 0]
-    return orient_towards_origin(np.append(normal, -normal @ centroid))
 
 
 def _fraction_on(points: np.ndarray, plane: np.ndarray, distance: float) -> float:
@@ -407,7 +396,7 @@ class _Groups:
     def refit(self, a: int) -> np.ndarray:
         mean = self.sum[a] / self.count[a]
         covariance = self.outer[a] / self.count[a] - np.outer(mean, mean)
-        return _plane_from_covariance(mean + self.reference, covariance, int(self.count[a]))
+        return planes_from_moments(mean + self.reference, covariance, self.count[a])[0]
 
     def merge(self, a: int, b: int) -> None:
         self.points[a] = np.concatenate([self.points[a], self.points[b]])
@@ -642,7 +631,7 @@ def _naive_refit(points: np.ndarray) -> np.ndarray:
     if len(points) < 3:
         return INVALID_PLANE.copy()
     singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
-    if singular[1] ** 2 <= _DEGENERATE_RATIO * max(singular[0] ** 2, 1e-300):
+    if is_degenerate(singular[::-1] ** 2):  # the covariance's eigenvalues, times N
         return INVALID_PLANE.copy()
     return fit_plane_svd(points)
 

@@ -17,7 +17,12 @@ import math
 
 import numpy as np
 
-from moransac_core.geometry.planes import INVALID_PLANE, fit_plane_svd, orient_towards_origin
+from moransac_core.geometry.planes import (
+    INVALID_PLANE,
+    fit_plane_svd,
+    orient_towards_origin,
+    planes_from_moments,
+)
 
 _DEGENERATE_NORM = 1e-12
 """Cross products shorter than this (square metres) mean a degenerate sample."""
@@ -180,14 +185,8 @@ def fit_planes_batched(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
     centroid = np.einsum('bp,bpi->bi', w, points)
     centred = points - centroid[:, None, :]
     cov = np.einsum('bp,bpi,bpj->bij', w, centred, centred)
-    eigval, eigvec = np.linalg.eigh(cov)
-    normal = eigvec[:, :, 0]
-    # Collinear points: the two smallest eigenvalues vanish together.
-    flat = eigval[:, 1] <= 1e-12 * np.maximum(eigval[:, 2], 1e-300)
-    planes = orient_towards_origin(
-        np.concatenate([normal, -np.einsum('bi,bi->b', normal, centroid)[:, None]], axis=1))
-    planes[~enough | flat] = INVALID_PLANE
-    return planes
+    # enough: at least three positively weighted points (collinear ones are invalid too)
+    return planes_from_moments(centroid, cov, np.where(enough, 3, 0))
 
 
 def fit_planes_batched_naive(points: np.ndarray, weights: np.ndarray) -> np.ndarray:

@@ -4,8 +4,24 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    'DEGENERATE_RATIO',
+    'INVALID_PLANE',
+    'fit_plane_svd',
+    'fit_planes_by_label',
+    'is_degenerate',
+    'label_moments',
+    'orient_towards_origin',
+    'planes_from_moments',
+    'point_plane_distance',
+]
+
 INVALID_PLANE = np.array([0.0, 0.0, 0.0, np.inf])
 """The plane of a degenerate sample: no point lies near it."""
+
+DEGENERATE_RATIO = 1e-12
+"""Point sets whose second-smallest covariance eigenvalue is at most this fraction of the
+largest are collinear: their least-squares plane is :data:`INVALID_PLANE`."""
 
 
 def orient_towards_origin(plane: np.ndarray) -> np.ndarray:
@@ -42,34 +58,80 @@ def point_plane_distance(
     return d if signed else np.abs(d)
 
 
+def is_degenerate(eigenvalues: np.ndarray) -> np.ndarray:
+    """
+    Whether point sets with covariance ``eigenvalues`` (..., 3), ascending, are collinear (or
+    a single point): their second-smallest eigenvalue is at most :data:`DEGENERATE_RATIO` of
+    the largest, so no plane through them is defined.
+    """
+    values = np.asarray(eigenvalues, dtype=np.float64)
+    return values[..., 1] <= DEGENERATE_RATIO * np.maximum(values[..., 2], 1e-300)
+
+
+def label_moments(xyz: np.ndarray, labels: np.ndarray, count: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Per-label point moments: ``(counts (count,), centroids (count, 3), covariances (count,
+    3, 3))`` of the points ``xyz`` (N, 3) of each label in [0, count) (negative labels
+    ignored; an empty label has a zero centroid and covariance).
+
+    One ``np.bincount`` per moment, about the mean of all points, so that clouds far from
+    the origin keep their precision.
+    """
+    points = np.asarray(xyz, dtype=np.float64)
+    labels = np.asarray(labels)
+    inside = labels >= 0
+    counts = np.zeros(count, np.int64)
+    centroids, covariances = np.zeros((count, 3)), np.zeros((count, 3, 3))
+    if count == 0 or not inside.any():
+        return counts, centroids, covariances
+    reference = points[inside].mean(axis=0)
+    centred = points[inside] - reference
+    label = labels[inside]
+    counts = np.bincount(label, minlength=count).astype(np.int64)
+    n = np.maximum(counts, 1).astype(np.float64)
+    mean = np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1)
+    mean /= n[:, None]
+    for i in range(3):
+        for j in range(i, 3):
+            moment = np.bincount(label, centred[:, i] * centred[:, j], count) / n
+            covariances[:, i, j] = covariances[:, j, i] = moment - mean[:, i] * mean[:, j]
+    centroids = mean + reference
+    centroids[counts == 0] = 0.0
+    return counts, centroids, covariances
+
+
+def planes_from_moments(centroids: np.ndarray, covariances: np.ndarray,
+                        counts: np.ndarray) -> np.ndarray:
+    """
+    The least-squares planes (K, 4) of point sets given by their ``centroids`` (K, 3),
+    ``covariances`` (K, 3, 3) and point ``counts`` (K,): the normal is the direction of
+    least variance, facing the origin; sets of fewer than three points or collinear ones
+    (:func:`is_degenerate`) give :data:`INVALID_PLANE`.
+    """
+    centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+    covariances = np.asarray(covariances, dtype=np.float64).reshape(-1, 3, 3)
+    counts = np.asarray(counts).reshape(-1)
+    planes = np.tile(INVALID_PLANE, (len(counts), 1))
+    ok = counts >= 3
+    if not ok.any():
+        return planes
+    values, vectors = np.linalg.eigh(covariances[ok])
+    normal = vectors[:, :, 0]
+    fitted = orient_towards_origin(np.concatenate(
+        [normal, -np.einsum('ki,ki->k', normal, centroids[ok])[:, None]], axis=1))
+    fitted[is_degenerate(values)] = INVALID_PLANE
+    planes[ok] = fitted
+    return planes
+
+
 def fit_planes_by_label(xyz: np.ndarray, labels: np.ndarray, count: int) -> np.ndarray:
     """
     Least-squares plane (count, 4) of the points of every label in [0, count).
 
     ``labels`` (N,) int, negative entries ignored. The normal is the direction of least
-    variance (the last right singular vector of the centred points), facing the origin;
-    labels with fewer than three points or collinear points give :data:`INVALID_PLANE`.
+    variance, facing the origin; labels with fewer than three points or collinear points
+    give :data:`INVALID_PLANE` (:func:`planes_from_moments` of :func:`label_moments`).
     """
-    points = np.asarray(xyz, dtype=np.float64)
-    inside = labels >= 0
-    planes = np.tile(INVALID_PLANE, (count, 1))
-    if count == 0 or not inside.any():
-        return planes
-    reference = points[inside].mean(axis=0)
-    centred = points[inside] - reference
-    label = labels[inside]
-    n = np.bincount(label, minlength=count).astype(np.float64)
-    total = np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1)
-    outer = np.stack([np.bincount(label, centred[:, i] * centred[:, j], count)
-                      for i in range(3) for j in range(3)], axis=1).reshape(count, 3, 3)
-    ok = n >= 3
-    mean = total[ok] / n[ok, None]
-    covariance = outer[ok] / n[ok, None, None] - np.einsum('ki,kj->kij', mean, mean)
-    values, vectors = np.linalg.eigh(covariance)
-    normal = vectors[:, :, 0]
-    fitted = orient_towards_origin(np.concatenate(
-        [normal, -np.einsum('ki,ki->k', normal, mean + reference)[:, None]], axis=1))
-    flat = values[:, 1] <= 1e-12 * np.maximum(values[:, 2], 1e-300)
-    fitted[flat] = INVALID_PLANE
-    planes[ok] = fitted
-    return planes
+    counts, centroids, covariances = label_moments(xyz, labels, count)
+    return planes_from_moments(centroids, covariances, counts)

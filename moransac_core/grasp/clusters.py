@@ -1,8 +1,9 @@
 """
 Per-cluster geometry of a labelled point cloud, from first and second moments.
 
-All arrays are in the camera optical frame (metres). One pass of ``np.bincount`` per moment
-gives every cluster's centroid and covariance; the plane of a cluster is the eigenvector of
+All arrays are in the camera optical frame (metres).
+:func:`~moransac_core.geometry.planes.label_moments` gives every cluster's centroid and
+covariance; the plane of a cluster is the eigenvector of
 its smallest covariance eigenvalue, oriented towards the camera at the origin.
 """
 
@@ -11,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from moransac_core.geometry.planes import label_moments
 
 __all__ = ['ClusterSet', 'rotation_to_quaternion', 'summarize_clusters']
 
@@ -81,17 +84,9 @@ def summarize_clusters(xyz: np.ndarray, labels: np.ndarray, min_points: int = 3)
     else:
         values, labels = np.unique(labels, return_inverse=True)
         size = len(values)
-    counts = np.bincount(labels, minlength=size)
+    counts, centroids, covariance = label_moments(xyz, labels, size)
     used = np.flatnonzero(counts >= max(min_points, 3))
-    n = counts[used].astype(np.float64)
-    sums = np.stack([np.bincount(labels, xyz[:, i], size)[used] for i in range(3)], axis=1)
-    centroids = sums / n[:, None] if len(used) else np.zeros((0, 3))
-    second = np.empty((len(used), 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            moment = np.bincount(labels, xyz[:, i] * xyz[:, j], size)[used] / n
-            second[:, i, j] = second[:, j, i] = moment
-    covariance = second - centroids[:, :, None] * centroids[:, None, :]
+    centroids, covariance = centroids[used], covariance[used]
     eigenvalues, eigenvectors = np.linalg.eigh(covariance)  # ascending
     normals = eigenvectors[:, :, 0]
     flip = np.einsum('ij,ij->i', normals, centroids) > 0
