@@ -13,10 +13,9 @@ from moransac_core.errors import ConfigError
 from moransac_core.geometry.cloud import (
     NORMAL_METHODS,
     Cloud,
-    backproject,
     labels_to_image_grid,
     rgbd_to_cloud,
-    valid_depth_mask,
+    valid_points,
 )
 from moransac_core.io.frames import Frame
 from moransac_core.segmentation import PlaneSegmenter
@@ -82,13 +81,12 @@ class FrameResult:
         """``(pixel_index, xyz)`` of ``frame``'s valid pixels: this result's, or computed."""
         if self.pixel_index is not None and self.xyz is not None:
             return self.pixel_index, self.xyz
-        return frame_points(frame)
+        return valid_points(frame.depth_m, frame.K)
 
-
-def frame_points(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-    """The flat indices (N,) of ``frame``'s valid pixels and their points (N, 3) float32."""
-    pixels = np.flatnonzero(valid_depth_mask(frame.depth_m).reshape(-1))
-    return pixels, backproject(frame.depth_m, frame.K, pixels)
+    def labelled_points(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(pixel_index (N,), xyz (N, 3), labels (N,))`` of ``frame``'s valid pixels."""
+        pixels, xyz = self.valid_points(frame)
+        return pixels, xyz, self.labels.reshape(-1)[pixels]
 
 
 @dataclass(frozen=True)
@@ -129,7 +127,7 @@ def segment_frame(
     start = time.perf_counter()
     segmentation = segmenter.segment(prepared.cloud)
     stages['segment'] = time.perf_counter() - start
-    pixels, xyz = frame_points(frame)
+    pixels, xyz = valid_points(frame.depth_m, frame.K)
     labels = labels_to_image_grid(frame.depth_m, frame.K, prepared.cloud.pixel_index,
                                   prepared.cloud.xyz, segmentation.labels,
                                   valid_points=(pixels, xyz))

@@ -17,8 +17,7 @@ def cluster_quality(frame: Frame, result: FrameResult) -> dict[str, float]:
     ``within_10mm``: fraction of labelled pixels closer than 10 mm to their cluster's plane
     (NaN without labelled pixels).
     """
-    valid, points = result.valid_points(frame)
-    labels = result.labels.reshape(-1)[valid]
+    _, points, labels = result.labelled_points(frame)
     xyz = np.asarray(points, dtype=np.float64)
     rms, near, labelled = [], 0, 0
     for label, plane in enumerate(result.planes, start=1):

@@ -68,8 +68,7 @@ def node_stage_times(frames: Sequence[Frame], segmenter: PlaneSegmenter,
         stages.update(inner or {'segment': result.stage_seconds['segment']})
         stages['labels'] = result.stage_seconds['labels']
         start = time.perf_counter()
-        valid, xyz = result.valid_points(frame)
-        labels = result.labels.reshape(-1)[valid]
+        valid, xyz, labels = result.labelled_points(frame)
         labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid], labels, color.header)
         stages['to_cloud'] = time.perf_counter() - start
         start = time.perf_counter()

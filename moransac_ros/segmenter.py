@@ -295,8 +295,7 @@ class SegmenterNode(Node):
         start = time.perf_counter()
         try:
             result = segment_frame(frame, self._segmenter, self._pipeline)
-            valid, xyz = result.valid_points(frame)  # back-projected once, in the pipeline
-            labels = result.labels.reshape(-1)[valid]
+            valid, xyz, labels = result.labelled_points(frame)  # back-projected once
             header = color.header
             self._labels.publish(label_image(result.labels, header))
             self._clusters.publish(labelled_cloud(xyz, frame.rgb.reshape(-1, 3)[valid],

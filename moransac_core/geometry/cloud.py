@@ -77,6 +77,17 @@ def valid_depth_mask(depth_m: np.ndarray) -> np.ndarray:
     return np.isfinite(depth_m) & (depth_m > 0)
 
 
+def valid_pixels(depth_m: np.ndarray) -> np.ndarray:
+    """The flat indices ``v * W + u`` (N,) int64, ascending, of the valid pixels of ``depth_m``."""
+    return np.flatnonzero(valid_depth_mask(depth_m).reshape(-1))
+
+
+def valid_points(depth_m: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pixel_index (N,), xyz (N, 3) float32)``: every valid pixel and its camera point."""
+    pixels = valid_pixels(depth_m)
+    return pixels, backproject(depth_m, K, pixels)
+
+
 def backproject(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.ndarray) -> np.ndarray:
     """Back-project pixels ``pixel_index`` (N,) of ``depth_m`` (H, W) through K to (N, 3)."""
     width = depth_m.shape[1]
@@ -131,8 +142,7 @@ def rgbd_to_cloud(
     """
     if normals not in NORMAL_METHODS:
         raise ValueError(f'normals must be one of {", ".join(NORMAL_METHODS)}, got {normals!r}')
-    mask = valid_depth_mask(depth_m)
-    valid = np.flatnonzero(mask.reshape(-1))
+    valid = valid_pixels(depth_m)
     if num_points is not None and len(valid) > num_points:
         rng = rng if rng is not None else np.random.default_rng(0)
         valid = np.sort(rng.choice(valid, size=num_points, replace=False))
@@ -141,7 +151,7 @@ def rgbd_to_cloud(
     if normals == 'image':
         from moransac_core.geometry.image_normals import image_normals
 
-        estimated = image_normals(np.where(mask, depth_m, 0.0), K, valid)
+        estimated = image_normals(np.where(valid_depth_mask(depth_m), depth_m, 0.0), K, valid)
     else:
         estimated = estimate_normals(xyz, normals_knn)
     return Cloud(xyz, colours, estimated, valid.astype(np.int64), tuple(depth_m.shape[:2]),
@@ -228,7 +238,7 @@ def labels_to_image_grid(
     nearest = slot[nearest_sample_pixel(is_sample)]  # (H, W) sample of the image-nearest pixel
     sample_z = np.asarray(sample_xyz, dtype=np.float64)[:, 2]
     labels = np.asarray(sample_labels, np.int32)
-    flat_valid = (np.flatnonzero(valid.reshape(-1)) if valid_points is None
+    flat_valid = (valid_pixels(depth) if valid_points is None
                   else np.asarray(valid_points[0], np.int64))
     chosen = nearest.reshape(-1)[flat_valid]
     close = np.abs(sample_z[chosen] - depth.reshape(-1)[flat_valid]) <= tolerance_m

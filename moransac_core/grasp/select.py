@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from moransac_core.geometry.cloud import backproject
+from moransac_core.geometry.cloud import valid_points as cloud_points
 from moransac_core.grasp.candidates import GraspCandidates, tool_rotation
 from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import GraspConfig
@@ -259,9 +259,6 @@ def select_grasp_in_frame(frame: Frame, labels: np.ndarray,
     labels = np.asarray(labels)
     if labels.shape != frame.shape:
         raise ValueError(f'labels {labels.shape} do not match the frame {frame.shape}')
-    if valid_points is None:
-        depth = frame.depth_m
-        valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).reshape(-1))
-        valid_points = (valid, backproject(depth, frame.K, valid))
-    valid, xyz = valid_points
+    valid, xyz = (cloud_points(frame.depth_m, frame.K) if valid_points is None
+                  else valid_points)
     return select_grasp(xyz, labels.reshape(-1)[valid], config)

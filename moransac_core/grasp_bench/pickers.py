@@ -117,14 +117,12 @@ def centroid_rule(frame: Frame, labels: np.ndarray, min_points: int = 200,
     from it and ``min_height_m`` above it, the centroid highest above the table, along its
     normal. No planarity or size filter (a reference for tests and the ground-truth row).
     """
-    from moransac_core.geometry.cloud import backproject
+    from moransac_core.geometry.cloud import valid_points
     from moransac_core.grasp.clusters import summarize_clusters
 
     start = time.perf_counter()
-    depth = frame.depth_m
-    valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).reshape(-1))
-    clusters = summarize_clusters(backproject(depth, frame.K, valid),
-                                  np.asarray(labels).reshape(-1)[valid])
+    valid, xyz = valid_points(frame.depth_m, frame.K)
+    clusters = summarize_clusters(xyz, np.asarray(labels).reshape(-1)[valid])
     big = np.flatnonzero(clusters.counts >= min_points)
     if len(big) < 2:
         return PickResult(None, 'fewer than two clusters', time.perf_counter() - start)

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from moransac_core.geometry.cloud import backproject, labels_to_image, valid_depth_mask
+from moransac_core.geometry.cloud import labels_to_image, valid_points
 from moransac_core.io.frames import Frame
 from moransac_core.metrics import evaluate_labels
 from moransac_core.model.network import DPCNet, assign_clusters
@@ -165,15 +165,14 @@ def build_validation_set(config: TrainConfig,
                                 keep_cloud=True)
         xyz_m = sample.cloud.xyz[:sample.length]
         sample = replace(sample, cloud=None)
-        pixels = np.flatnonzero(valid_depth_mask(frame.depth_m).reshape(-1))
+        pixels, points = valid_points(frame.depth_m, frame.K)
         kept = Frame(frame.rgb[:1, :1], frame.depth_m, frame.K, labels=frame.labels,
                      name=frame.name)
         regime = None
         if config.data.regime == 'inference':
             regime = _regime_frame(frame, seed, i, config, labeller, frame_name(seed, i))
-        frames.append(ValidationFrame(sample, xyz_m, kept, backproject(frame.depth_m, frame.K,
-                                                                         pixels),
-                                      pixels.astype(np.int64), (seed, i), regime))
+        frames.append(ValidationFrame(sample, xyz_m, kept, points, pixels.astype(np.int64),
+                                      (seed, i), regime))
     return frames
 
 
