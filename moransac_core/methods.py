@@ -6,9 +6,13 @@ from pathlib import Path
 
 from moransac_core.baselines.registry import BASELINE_METHODS, make_baseline
 from moransac_core.errors import ConfigError
+from moransac_core.inference.config import METHOD_VARIANTS
+from moransac_core.merge import MergeConfig
 from moransac_core.segmentation import PlaneSegmenter
 
-LEARNED_METHODS = ('mo-ransac', 'mo-ransac-depth', 'fps-postprocess')
+__all__ = ['DEMO_METHOD_PREFERENCE', 'LEARNED_METHODS', 'METHODS', 'make_segmenter']
+
+LEARNED_METHODS = tuple(METHOD_VARIANTS)
 """MO-RANSAC on RGB-D and on depth only (both need DPC weights), and the paper's ablation
 without the network (FPS + PostProcess), which needs none."""
 
@@ -18,30 +22,29 @@ DEMO_METHOD_PREFERENCE = ('mo-ransac', 'o3d-patches', 'ops')
 """The method ``make demo`` uses when none is named: the best one this build can run, by the
 synthetic benchmark in docs/BENCHMARKS.md."""
 
-_VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
-             'fps-postprocess': 'fps-postprocess'}
-
-
 def make_segmenter(
-    name: str, seed: int = 0, weights_path: str | Path | None = None,
-    precision: str = 'auto', runtime: str = 'auto',
+    name: str, seed: int = 0, weights: str | Path | None = None,
+    precision: str = 'auto', runtime: str = 'auto', *, merge: MergeConfig | None = None,
+    device: str = 'auto',
 ) -> PlaneSegmenter:
     """
     Build the segmenter called ``name`` (one of METHODS) with its default configuration.
 
     Raises ConfigError for an unknown name and MethodUnavailableError for a method that is
     known but cannot run here (``mo-ransac`` and ``mo-ransac-depth`` without their weights
-    file in ``moransac_core/weights/``). ``weights_path`` replaces the shipped DPC weights
-    of the learned methods, ``precision`` (:data:`~moransac_core.precision.PRECISIONS`) and
-    ``runtime`` (:data:`~moransac_core.inference.config.RUNTIMES`) set their network's; the
-    baselines ignore them.
+    file in ``moransac_core/weights/``). For the learned methods, ``weights`` replaces the
+    shipped DPC checkpoint, ``precision`` (:data:`~moransac_core.precision.PRECISIONS`),
+    ``runtime`` (:data:`~moransac_core.inference.config.RUNTIMES`) and ``device``
+    (:data:`~moransac_core.inference.config.DEVICES`) set their network's, ``merge`` the
+    graph merge's thresholds (None: the defaults); the baselines ignore them.
     """
     if name in BASELINE_METHODS:
         return make_baseline(name, seed=seed)
-    if name in _VARIANTS:
+    if name in METHOD_VARIANTS:
         from moransac_core.inference import MORansacConfig, MORansacSegmenter
 
-        config = MORansacConfig(variant=_VARIANTS[name], weights_path=weights_path,
-                                precision=precision, runtime=runtime)
+        config = MORansacConfig(variant=METHOD_VARIANTS[name], weights_path=weights,
+                                precision=precision, runtime=runtime, device=device,
+                                merge=merge if merge is not None else MergeConfig())
         return MORansacSegmenter(config, seed=seed)
     raise ConfigError(f'unknown method {name!r}; choose from {", ".join(METHODS)}')

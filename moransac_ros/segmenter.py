@@ -27,7 +27,6 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -79,7 +78,7 @@ from moransac_ros.runner import run_node
 from moransac_ros.sync import LatestSlot, StampPairer
 
 __all__ = ['CLUSTERS_TOPIC', 'DIAGNOSTICS_TOPIC', 'LABELS_TOPIC', 'PLANES_TOPIC', 'SegmenterNode',
-           'build_segmenter', 'main', 'segmenter_specs']
+           'main', 'segmenter_specs']
 
 CLUSTERS_TOPIC = 'moransac/clusters'
 PLANES_TOPIC = 'moransac/planes'
@@ -133,30 +132,6 @@ def segmenter_specs() -> list[ParamSpec]:
     ]
 
 
-def build_segmenter(values: dict[str, Any]) -> PlaneSegmenter:
-    """
-    The segmenter the parameters name; MethodUnavailableError / ConfigError when it cannot
-    be built (unknown method, missing weights, bad merge thresholds).
-
-    The learned methods get the node's merge thresholds, weights and device (which
-    ``make_segmenter`` does not take); the baselines their defaults.
-    """
-    from moransac_core.methods import LEARNED_METHODS, make_segmenter
-
-    method, seed = values['method'], values['pipeline.seed']
-    merge = dataclass_from_params('merge', MergeConfig, values)
-    if method not in LEARNED_METHODS:
-        return make_segmenter(method, seed=seed)
-    from moransac_core.inference import METHOD_NAMES, MORansacConfig, MORansacSegmenter
-
-    variant = {name: variant for variant, name in METHOD_NAMES.items()}[method]
-    config = MORansacConfig(variant=variant, merge=merge,
-                            weights_path=values['model_path'] or None,
-                            device=values['device'], runtime=values['runtime'],
-                            precision=values['precision'])
-    return MORansacSegmenter(config, seed=seed)
-
-
 class SegmenterNode(Node):
     """Plane clusters of every paired colour/depth frame; see the module docstring."""
 
@@ -170,7 +145,7 @@ class SegmenterNode(Node):
                 raise ConfigError(f'{name} must be one of {", ".join(choices)}, got '
                                   f'{self._values[name]!r}')
         self._pipeline = dataclass_from_params('pipeline', PipelineConfig, self._values)
-        self._segmenter = build_segmenter(self._values)
+        self._segmenter = self._make_segmenter()
         self._warm_up()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         qos = input_qos(self._values['reliability'])
@@ -216,6 +191,22 @@ class SegmenterNode(Node):
             f'segmenting {self.resolve_topic_name(color_topic)} + '
             f'{self.resolve_topic_name(depth_topic)} with {self._values["method"]} '
             f'({self._pipeline.num_points} points, {self._values["reliability"]}{network})')
+
+    def _make_segmenter(self) -> PlaneSegmenter:
+        """
+        The segmenter the parameters name (the learned methods with the node's merge
+        thresholds, weights, device, runtime and precision); MethodUnavailableError /
+        ConfigError when it cannot be built (unknown method, missing weights, bad merge
+        thresholds).
+        """
+        from moransac_core.methods import make_segmenter
+
+        values = self._values
+        return make_segmenter(values['method'], seed=values['pipeline.seed'],
+                              weights=values['model_path'] or None,
+                              precision=values['precision'], runtime=values['runtime'],
+                              merge=dataclass_from_params('merge', MergeConfig, values),
+                              device=values['device'])
 
     def _warm_up(self) -> None:
         # The first segmentation pays one-off costs (Open3D's thread pools, torch kernels):

@@ -317,3 +317,19 @@ def test_shipped_weights_are_trained_and_segment_a_box(scene, name: str, variant
     for face in range(len(FACES)):
         values, counts = np.unique(segmentation.labels[truth == face], return_counts=True)
         assert values[counts.argmax()] > 0 and counts.max() / counts.sum() >= 0.8, FACES[face]
+
+
+def test_make_segmenter_takes_the_merge_device_and_weights_of_a_learned_method(
+        tmp_path) -> None:
+    from moransac_core.merge import MergeConfig
+
+    merge = MergeConfig(plane_distance_m=0.012, min_plane_fraction=0.7)
+    segmenter = make_segmenter('fps-postprocess', merge=merge, device='cpu')
+    assert segmenter.config.merge == merge and segmenter.config.device == 'cpu'
+    assert make_segmenter('fps-postprocess').config.merge == MergeConfig()
+    random_checkpoint(tmp_path / 'dpc.pt', use_rgb=False)
+    depth = make_segmenter('mo-ransac-depth', weights=tmp_path / 'dpc.pt', merge=merge)
+    assert depth.config.variant == 'depth' and depth.config.merge == merge
+    assert str(depth.config.weights_path) == str(tmp_path / 'dpc.pt')
+    # The baselines take none of it.
+    assert make_segmenter('ransac', merge=merge, device='cpu').name == 'ransac'

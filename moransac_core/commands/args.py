@@ -124,7 +124,7 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
     """
     from moransac_core.methods import make_segmenter
 
-    segmenter = make_segmenter(name, seed=args.sample_seed, weights_path=args.weights,
+    segmenter = make_segmenter(name, seed=args.sample_seed, weights=args.weights,
                                precision=args.precision, runtime=args.runtime)
     choice = getattr(segmenter, 'precision', None)
     if choice is not None and not args.quiet:

@@ -61,7 +61,7 @@ class GraspService:
                                   f'segments (leave the strategy at {default})')
             self.segmenter = None  # the pipeline, weights and strategy options do not apply
             return
-        self.segmenter = make_segmenter(method, seed=seed, weights_path=weights_path,
+        self.segmenter = make_segmenter(method, seed=seed, weights=weights_path,
                                         precision=precision)
 
     def grasp_frame(self, frame: Frame) -> dict[str, Any]:

@@ -13,13 +13,13 @@ The merge itself (Algorithm 2) is :mod:`moransac_core.merge`; the network is
 
 from moransac_core.inference.config import (
     DEFAULT_WEIGHTS,
+    METHOD_VARIANTS,
     NETWORK_SCOPES,
     VARIANTS,
     WEIGHTS_DIR,
     MORansacConfig,
 )
 from moransac_core.inference.pipeline import (
-    METHOD_NAMES,
     STAGES,
     VOTE_NEIGHBOURS,
     MORansacSegmenter,
@@ -32,7 +32,7 @@ from moransac_core.inference.pipeline import (
 
 __all__ = [
     'DEFAULT_WEIGHTS',
-    'METHOD_NAMES',
+    'METHOD_VARIANTS',
     'NETWORK_SCOPES',
     'STAGES',
     'VARIANTS',

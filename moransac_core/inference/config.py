@@ -16,7 +16,12 @@ from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.merge import MergeConfig
 from moransac_core.precision import PRECISIONS
 
-VARIANTS = ('rgbd', 'depth', 'fps-postprocess')
+METHOD_VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
+                   'fps-postprocess': 'fps-postprocess'}
+"""The learned methods by name (:data:`moransac_core.methods.LEARNED_METHODS`) and the
+variant of :class:`MORansacConfig` each runs: the one table of the two names."""
+
+VARIANTS = tuple(METHOD_VARIANTS.values())
 """``rgbd``: DPC on 9-D points (xyz, rgb, normal), the paper's MO-RANSAC (RGB + Depth).
 ``depth``: DPC on 6-D points (xyz, normal), MO-RANSAC (Depth). ``fps-postprocess``: the
 paper's ablation "FPS + PostProcess", no network: every point joins its nearest FPS seed on
@@ -175,6 +180,12 @@ class MORansacConfig:
         import torch
 
         return 'cuda' if torch.cuda.is_available() else 'cpu'
+
+    @property
+    def method(self) -> str:
+        """The method name of this variant (:data:`METHOD_VARIANTS`)."""
+        return next(name for name, variant in METHOD_VARIANTS.items()
+                    if variant == self.variant)
 
     @property
     def uses_network(self) -> bool:

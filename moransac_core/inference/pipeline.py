@@ -68,10 +68,6 @@ from moransac_core.segmentation import Segmentation
 if TYPE_CHECKING:
     from moransac_core.inference.onnx_network import OnnxNetwork
 
-METHOD_NAMES = {'rgbd': 'mo-ransac', 'depth': 'mo-ransac-depth',
-                'fps-postprocess': 'fps-postprocess'}
-"""The method name (:mod:`moransac_core.methods`) of each variant."""
-
 STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
 """Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
 
@@ -392,7 +388,7 @@ class MORansacSegmenter:
 
     Attributes
     ----------
-    name : Method name, see :data:`METHOD_NAMES`.
+    name : Method name (``config.method``: :data:`~.config.METHOD_VARIANTS`).
     config : The configuration.
     seed : Seed of every random choice.
     last_stage_seconds : Wall time of each stage (:data:`STAGES`) of the last ``segment``.
@@ -407,7 +403,7 @@ class MORansacSegmenter:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError(f'seed must be a non-negative int, got {seed!r}')
         self.seed = seed
-        self.name = METHOD_NAMES[self.config.variant]
+        self.name = self.config.method
         # Import the heavy modules now rather than in the first segment() call.
         import sklearn.cluster  # noqa: F401
 
