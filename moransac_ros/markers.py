@@ -10,7 +10,8 @@ from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from moransac_core.grasp import ClusterSet, GraspChoice, rotation_to_quaternion
+from moransac_core.geometry.transforms import rotation_to_quaternion
+from moransac_core.grasp import ClusterSet, GraspChoice
 from moransac_core.visualize import label_colors
 
 __all__ = ['NORMAL_LENGTH_M', 'WAYPOINT_LIFETIME_S', 'grasp_marker', 'plane_markers', 'pose_msg',

@@ -16,9 +16,11 @@ from geometry_msgs.msg import Pose, Quaternion, Transform, TransformStamped, Vec
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
-from moransac_core.grasp import rotation_to_quaternion
+from moransac_core.geometry.transforms import (
+    rotation_to_quaternion,
+    translation_quaternion_to_matrix,
+)
 from moransac_core.robot.frames import FrameTransform
-from moransac_core.robot.transforms import translation_quaternion_to_matrix
 
 __all__ = [
     'STATIC_TF_TOPIC',

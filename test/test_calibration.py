@@ -28,9 +28,9 @@ from moransac_core.calibration.synthetic import SyntheticCell, default_cell
 from moransac_core.calibration.touch_off import load_touch_off
 from moransac_core.cli import main
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.transforms import matrix_to_rotvec, pose_to_matrix
 from moransac_core.robot import SafetyConfig, SafetyError, SimRobot, load_robot_config
 from moransac_core.robot.safety import check_pose, tool_tilt_deg
-from moransac_core.robot.transforms import matrix_to_rotvec, pose_to_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 N_VIEWS = 12

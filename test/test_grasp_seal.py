@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from moransac_core.geometry.transforms import rotation_from_approach
 from moransac_core.grasp import (
     CandidateFileError,
     GraspCandidates,
     GraspConfig,
     select_grasp_in_frame,
-    tool_rotation,
 )
 from moransac_core.grasp.seal import edge_clearance
 from moransac_core.io.frames import Frame
@@ -107,7 +107,7 @@ def test_candidates_transform_sort_save_load(tmp_path: Path) -> None:
     assert np.all(np.diff(ordered.score) <= 0)
     assert sorted(ordered.cluster.tolist()) == list(range(5))
     T = np.eye(4)
-    T[:3, :3] = tool_rotation(np.array([0.0, 0.6, 0.8]))
+    T[:3, :3] = rotation_from_approach(np.array([0.0, 0.6, 0.8]))
     T[:3, 3] = (0.1, -0.2, 0.3)
     moved = candidates.transform(T)
     back = moved.transform(np.linalg.inv(T))
@@ -125,11 +125,11 @@ def test_candidates_transform_sort_save_load(tmp_path: Path) -> None:
         GraspCandidates.load(tmp_path / 'junk.npz')
 
 
-def test_tool_rotation_is_right_handed_with_z_along_the_approach() -> None:
+def test_rotation_from_approach_is_right_handed_with_z_along_the_approach() -> None:
     for approach in ([0.0, 0, 1], [1.0, 0, 0], [0.0, -1, 0], [0.3, 0.4, -0.866]):
-        R = tool_rotation(np.array(approach))
+        R = rotation_from_approach(np.array(approach), None)
         assert np.allclose(R[:, 2], np.array(approach) / np.linalg.norm(approach))
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
         assert np.linalg.det(R) == pytest.approx(1.0)
-    R = tool_rotation(np.array([0.0, 0, 1]), x_hint=np.array([0.0, 1, 0.5]))
+    R = rotation_from_approach(np.array([0.0, 0, 1]), np.array([0.0, 1, 0.5]))
     assert np.allclose(R[:, 0], (0, 1, 0))

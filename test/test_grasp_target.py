@@ -7,9 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.transforms import rotation_to_quaternion
 from moransac_core.grasp import (
     GraspConfig,
-    rotation_to_quaternion,
     select_grasp,
     summarize_clusters,
 )

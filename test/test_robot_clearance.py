@@ -11,6 +11,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from moransac_core.geometry.transforms import (
+    invert_transform,
+    pose_to_matrix,
+    rotvec_to_matrix,
+    transform_points,
+)
 from moransac_core.grasp.candidates import GraspCandidates
 from moransac_core.grasp.select import GraspSelection
 from moransac_core.robot import PickController, RobotSetup, SafetyError, SimRobot, plan_pick
@@ -23,12 +29,6 @@ from moransac_core.robot.clearance import (
 )
 from moransac_core.robot.clearing import ClearConfig, TableClearer
 from moransac_core.robot.safety import interpolate_pose
-from moransac_core.robot.transforms import (
-    invert_transform,
-    pose_to_matrix,
-    rotvec_to_matrix,
-    transform_points,
-)
 
 SETUP = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False))
 SAFETY = SETUP.safety

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.transforms import invert_transform, pose_to_matrix, transform_points
 from moransac_core.grasp import GraspCandidates, GraspSelection
 from moransac_core.robot import PickController, RobotSetup, SimFaults, SimRobot
 from moransac_core.robot.clearing import ClearConfig, TableClearer
-from moransac_core.robot.transforms import invert_transform, pose_to_matrix, transform_points
 
 SETUP = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False))
 OBSERVE = np.array(SETUP.pick.observe_pose)

@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from moransac_core.geometry.transforms import invert_transform, pose_to_matrix, transform_points
 from moransac_core.robot import PickConfig, PickController, RobotSetup, SimRobot, plan_pick
-from moransac_core.robot.transforms import invert_transform, pose_to_matrix, transform_points
 
 BASE = replace(RobotSetup(), driver=replace(RobotSetup().driver, dry_run=False))
 OBSERVE = np.array(BASE.pick.observe_pose)

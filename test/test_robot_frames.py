@@ -12,7 +12,12 @@ import numpy as np
 import pytest
 
 from moransac_core.errors import ConfigError
-from moransac_core.grasp.candidates import tool_rotation
+from moransac_core.geometry.transforms import (
+    matrix_to_pose,
+    pose_to_matrix,
+    rotation_from_approach,
+    translation_quaternion_to_matrix,
+)
 from moransac_core.robot import HandEye, RobotSetup, plan_pick
 from moransac_core.robot.frames import (
     FramesConfig,
@@ -22,11 +27,6 @@ from moransac_core.robot.frames import (
     planned_grasp_in_base,
     tcp_transform,
     waypoint_transforms,
-)
-from moransac_core.robot.transforms import (
-    matrix_to_pose,
-    pose_to_matrix,
-    translation_quaternion_to_matrix,
 )
 
 # The default hand-eye and observe pose: the camera 0.45 m above the table, looking down, so a
@@ -101,7 +101,7 @@ def test_a_calibrated_hand_eye_is_the_static_transform() -> None:
 def test_grasp_in_base_is_where_the_plan_puts_the_target(point_cam: tuple) -> None:
     setup = RobotSetup()
     p = np.array(point_cam)
-    rotation = tool_rotation(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
+    rotation = rotation_from_approach(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
     T = grasp_in_base(OBSERVE, setup.hand_eye.T_tcp_cam, p, rotation)
     plan = plan_pick(p, rotation[:, 2], OBSERVE, setup)
     assert np.allclose(T[:3, 3], plan.target_base, atol=1e-12)
@@ -114,7 +114,7 @@ def test_grasp_in_base_is_where_the_plan_puts_the_target(point_cam: tuple) -> No
 def test_grasp_in_base_follows_a_tilted_capture() -> None:
     setup = RobotSetup()
     capture = np.array([0.45, 0.05, 0.30, math.pi * 0.9, 0.3, 0.0])
-    p, rotation = np.array([0.02, 0.01, 0.3]), tool_rotation(np.array([0.1, 0.0, 1.0]))
+    p, rotation = np.array([0.02, 0.01, 0.3]), rotation_from_approach(np.array([0.1, 0.0, 1.0]))
     T = grasp_in_base(capture, setup.hand_eye.T_tcp_cam, p, rotation)
     T_base_cam = pose_to_matrix(capture) @ setup.hand_eye.T_tcp_cam
     assert np.allclose(T[:3, 3], T_base_cam[:3, :3] @ p + T_base_cam[:3, 3], atol=1e-12)

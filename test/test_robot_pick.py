@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from moransac_core.geometry.transforms import invert_transform, pose_to_matrix, transform_points
 from moransac_core.robot import (
     PickConfig,
     PickController,
@@ -22,7 +23,6 @@ from moransac_core.robot import (
     execute_pick,
     plan_pick,
 )
-from moransac_core.robot.transforms import invert_transform, pose_to_matrix, transform_points
 
 # The sequences below are those of a position contact (the approach goes push_depth_m past
 # the estimated surface, then suction on); the vacuum and force contacts are

@@ -8,17 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from moransac_core.geometry.transforms import (
+    matrix_to_rotvec,
+    rotvec_to_matrix,
+    translation_quaternion_to_matrix,
+)
 from moransac_core.robot import RobotSetup, SafetyConfig, SafetyError, plan_pick
 from moransac_core.robot.safety import (
     check_path,
     check_pose,
     interpolate_pose,
     tool_tilt_deg,
-)
-from moransac_core.robot.transforms import (
-    matrix_to_rotvec,
-    rotvec_to_matrix,
-    translation_quaternion_to_matrix,
 )
 
 SAFETY = SafetyConfig()

@@ -28,8 +28,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from moransac_core.calibration import detect_views, load_views, solve_hand_eye
 from moransac_core.calibration.synthetic import SyntheticCell, default_cell
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.transforms import invert_transform, matrix_to_pose
 from moransac_core.robot.sim import SimRobot
-from moransac_core.robot.transforms import invert_transform, matrix_to_pose
 from moransac_ros.calibrate_capture import (
     CalibrateCaptureNode,
     load_poses_file,

@@ -29,9 +29,9 @@ from std_msgs.msg import Header, String
 from test_ros_grasp_services import Cell, _cloud
 from visualization_msgs.msg import Marker, MarkerArray
 
+from moransac_core.geometry.transforms import quaternion_to_matrix, rotvec_to_matrix
 from moransac_core.robot import RobotError, RobotSetup, plan_pick
 from moransac_core.robot.frames import FramesConfig, FrameTransform, waypoint_transforms
-from moransac_core.robot.transforms import quaternion_to_matrix, rotvec_to_matrix
 from moransac_ros.grasp_planner import GraspPlannerNode, grasp_planner_specs
 from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.markers import WAYPOINT_LIFETIME_S, waypoint_markers

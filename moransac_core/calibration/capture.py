@@ -23,15 +23,15 @@ from moransac_core.calibration.charuco import BoardSpec, require_cv2
 from moransac_core.calibration.views import Intrinsics, write_views
 from moransac_core.config_checks import is_number
 from moransac_core.errors import ConfigError
-from moransac_core.robot.config import HandEye, SafetyConfig
-from moransac_core.robot.errors import SafetyError
-from moransac_core.robot.interface import Robot
-from moransac_core.robot.safety import check_motion, check_path, check_pose
-from moransac_core.robot.transforms import (
+from moransac_core.geometry.transforms import (
     invert_transform,
     matrix_to_pose,
     rotvec_to_matrix,
 )
+from moransac_core.robot.config import HandEye, SafetyConfig
+from moransac_core.robot.errors import SafetyError
+from moransac_core.robot.interface import Robot
+from moransac_core.robot.safety import check_motion, check_path, check_pose
 
 __all__ = ['calibration_poses', 'capture_views', 'check_capture_plan', 'look_at_pose']
 

@@ -30,7 +30,7 @@ from moransac_core.calibration.charuco import (
 )
 from moransac_core.calibration.views import Intrinsics, Views
 from moransac_core.errors import ConfigError
-from moransac_core.robot.transforms import (
+from moransac_core.geometry.transforms import (
     invert_transform,
     matrix_to_rotvec,
     pose_to_matrix,

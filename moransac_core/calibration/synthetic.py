@@ -16,7 +16,7 @@ import numpy as np
 
 from moransac_core.calibration.charuco import BoardSpec, board_image, require_cv2
 from moransac_core.calibration.views import Intrinsics
-from moransac_core.robot.transforms import (
+from moransac_core.geometry.transforms import (
     invert_transform,
     pose_to_matrix,
     rotvec_to_matrix,

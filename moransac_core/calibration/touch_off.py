@@ -34,7 +34,7 @@ from moransac_core.calibration.hand_eye import observe
 from moransac_core.calibration.views import Intrinsics, load_views
 from moransac_core.config_checks import is_int, is_number
 from moransac_core.errors import ConfigError
-from moransac_core.robot.transforms import pose_to_matrix
+from moransac_core.geometry.transforms import pose_to_matrix
 
 __all__ = ['DEFAULT_THRESHOLD_MM', 'TouchOff', 'TouchOffResult', 'load_touch_off',
            'predict_corner_base', 'predict_pixel_base', 'run_touch_off']

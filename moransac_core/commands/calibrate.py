@@ -147,8 +147,8 @@ def _demo(args: argparse.Namespace) -> int:
     from moransac_core.calibration.capture import calibration_poses, capture_views
     from moransac_core.calibration.robot_yaml import hand_eye_from_matrix
     from moransac_core.calibration.synthetic import default_cell
+    from moransac_core.geometry.transforms import matrix_to_pose
     from moransac_core.robot.sim import SimRobot
-    from moransac_core.robot.transforms import matrix_to_pose
 
     cell = default_cell(seed=args.seed)
     poses = calibration_poses(cell.board_centre_base, args.n)

@@ -14,8 +14,8 @@ Suction grasp targets from plane clusters.
   transform, sort, save and load.
 """
 
-from moransac_core.grasp.candidates import CandidateFileError, GraspCandidates, tool_rotation
-from moransac_core.grasp.clusters import ClusterSet, rotation_to_quaternion, summarize_clusters
+from moransac_core.grasp.candidates import CandidateFileError, GraspCandidates
+from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import STRATEGIES, GraspConfig
 from moransac_core.grasp.select import (
     GraspChoice,
@@ -34,9 +34,7 @@ __all__ = [
     'GraspConfig',
     'GraspSelection',
     'SkippedCluster',
-    'rotation_to_quaternion',
     'select_grasp',
     'select_grasp_in_frame',
     'summarize_clusters',
-    'tool_rotation',
 ]

@@ -16,29 +16,11 @@ import numpy as np
 
 from moransac_core.errors import MoransacError
 
-__all__ = ['CandidateFileError', 'GraspCandidates', 'tool_rotation']
+__all__ = ['CandidateFileError', 'GraspCandidates']
 
 
 class CandidateFileError(MoransacError):
     """A grasp candidate file that cannot be read."""
-
-
-def tool_rotation(approach: np.ndarray, x_hint: np.ndarray | None = None) -> np.ndarray:
-    """
-    Return the (3, 3) tool rotation whose z axis is ``approach`` (unit, (3,)).
-
-    Its x axis is ``x_hint`` made orthogonal to z (default: whichever of the frame's x and y
-    axes is less parallel to z); the frame is right-handed.
-    """
-    z = np.asarray(approach, np.float64)
-    z = z / np.linalg.norm(z)
-    if x_hint is None:
-        x_hint = np.eye(3)[0] if abs(z[0]) < 0.9 else np.eye(3)[1]
-    x = np.asarray(x_hint, np.float64) - (np.asarray(x_hint, np.float64) @ z) * z
-    if np.linalg.norm(x) < 1e-9:
-        x = np.eye(3)[1] - z[1] * z if abs(z[1]) < 0.9 else np.eye(3)[2] - z[2] * z
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 from moransac_core.geometry.planes import label_moments
 
-__all__ = ['ClusterSet', 'rotation_to_quaternion', 'summarize_clusters']
+__all__ = ['ClusterSet', 'summarize_clusters']
 
 
 @dataclass(frozen=True)
@@ -99,25 +99,3 @@ def summarize_clusters(xyz: np.ndarray, labels: np.ndarray, min_points: int = 3)
         labels=values[used].astype(np.int64), counts=counts[used].astype(np.int64),
         centroids=centroids, rotations=rotations,
         extents=np.sqrt(12.0 * spread[:, [2, 1]]), rms=np.sqrt(spread[:, 0]))
-
-
-def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a (3, 3) rotation matrix."""
-    R = np.asarray(rotation, np.float64)
-    trace = np.trace(R)
-    candidates = np.array([1 + 2 * R[0, 0] - trace, 1 + 2 * R[1, 1] - trace,
-                           1 + 2 * R[2, 2] - trace, 1 + trace])
-    k = int(np.argmax(candidates))
-    q = np.empty(4)
-    q[k] = np.sqrt(max(candidates[k], 0.0)) / 2
-    s = 1 / (4 * q[k])
-    if k == 3:
-        q[:3] = s * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    elif k == 0:
-        q[[1, 2, 3]] = s * np.array([R[0, 1] + R[1, 0], R[0, 2] + R[2, 0], R[2, 1] - R[1, 2]])
-    elif k == 1:
-        q[[0, 2, 3]] = s * np.array([R[0, 1] + R[1, 0], R[1, 2] + R[2, 1], R[0, 2] - R[2, 0]])
-    else:
-        q[[0, 1, 3]] = s * np.array([R[0, 2] + R[2, 0], R[1, 2] + R[2, 1], R[1, 0] - R[0, 1]])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from moransac_core.geometry.cloud import valid_points as cloud_points
-from moransac_core.grasp.candidates import GraspCandidates, tool_rotation
+from moransac_core.geometry.transforms import rotation_from_approach
+from moransac_core.grasp.candidates import GraspCandidates
 from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import GraspConfig
 from moransac_core.grasp.seal import clearance_score, cup_spots, max_tilt_cos, tilt_cos
@@ -241,7 +242,8 @@ def select_grasp(xyz: np.ndarray, labels: np.ndarray,
     point = candidates.point[0]
     best = GraspChoice(
         point=point.copy(), normal=-candidates.approach[0],
-        rotation=tool_rotation(candidates.approach[0], clusters.rotations[position][:, 0]),
+        rotation=rotation_from_approach(candidates.approach[0],
+                                        clusters.rotations[position][:, 0]),
         cluster=int(candidates.cluster[0]), score=float(candidates.score[0]),
         height_m=float(_above_table(point, clusters, table)))
     return GraspSelection(candidates, tuple(skipped), table_label, best, None, xyz, labels)

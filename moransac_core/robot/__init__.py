@@ -14,7 +14,7 @@ The robot layer: a UR5 with a suction cup and a wrist camera, behind one interfa
 * :mod:`~moransac_core.robot.config`: :class:`RobotConfig`, :class:`SafetyConfig`,
   :class:`PickConfig`, :class:`HandEye` bundled in :class:`RobotSetup`, read from
   ``config/robot.yaml`` by :func:`load_robot_config`.
-* :mod:`~moransac_core.robot.transforms`: UR pose vectors and (4, 4) transforms.
+* :mod:`~moransac_core.geometry.transforms`: UR pose vectors and (4, 4) transforms.
 * :mod:`~moransac_core.robot.factory`: :func:`make_robot`, the backend chosen by config.
 * :mod:`~moransac_core.robot.errors`: what every failure raises.
 """

@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from moransac_core.geometry.transforms import rotvec_to_matrix, transform_points
 from moransac_core.robot.errors import SafetyError
 from moransac_core.robot.safety import interpolate_pose
-from moransac_core.robot.transforms import rotvec_to_matrix, transform_points
 
 if TYPE_CHECKING:
     from moransac_core.robot.config import SafetyConfig

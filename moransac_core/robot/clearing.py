@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.geometry.transforms import as_transform
 from moransac_core.grasp.select import GraspSelection
 from moransac_core.robot.clearance import SceneCloud
 from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
 from moransac_core.robot.pick import PickController, PickOutcome
-from moransac_core.robot.transforms import as_transform
 
 __all__ = ['Attempt', 'ClearConfig', 'ClearReport', 'TableClearer']
 

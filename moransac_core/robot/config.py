@@ -30,10 +30,10 @@ import numpy as np
 
 from moransac_core.config_checks import build_dataclass, fail, is_int, is_number
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.transforms import translation_quaternion_to_matrix
 from moransac_core.robot.errors import SafetyError
 from moransac_core.robot.interface import CONTACT_MODES
 from moransac_core.robot.safety import check_motion, check_pose
-from moransac_core.robot.transforms import translation_quaternion_to_matrix
 
 __all__ = [
     'BACKENDS',

@@ -2,7 +2,7 @@
 The coordinate frames of the cell, by name, and the transforms between them.
 
 Three frames matter to a pick (``T_a_b`` maps points in ``b`` into ``a``, as in
-:mod:`~moransac_core.robot.transforms`):
+:mod:`~moransac_core.geometry.transforms`):
 
 ``base``                         the controller's base frame: the one ``getActualTCPPose``
                                  reports in and ``moveL`` takes (the pendant's *Base*
@@ -29,9 +29,9 @@ from typing import NamedTuple
 import numpy as np
 
 from moransac_core.config_checks import fail, is_number
+from moransac_core.geometry.transforms import as_transform, pose_to_matrix
 from moransac_core.robot.config import HandEye
 from moransac_core.robot.pick import PickPlan
-from moransac_core.robot.transforms import as_transform, pose_to_matrix
 
 __all__ = [
     'FrameTransform',

@@ -43,17 +43,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from moransac_core.robot.clearance import SceneCloud, check_clearance, obstacles_above_target
-from moransac_core.robot.config import RobotSetup
-from moransac_core.robot.errors import ReleaseError, RobotError, SafetyError, VacuumError
-from moransac_core.robot.interface import Robot
-from moransac_core.robot.safety import check_motion, check_path, check_pose
-from moransac_core.robot.transforms import (
+from moransac_core.geometry.transforms import (
     as_transform,
     matrix_to_pose,
     matrix_to_rotvec,
     rotation_from_approach,
 )
+from moransac_core.robot.clearance import SceneCloud, check_clearance, obstacles_above_target
+from moransac_core.robot.config import RobotSetup
+from moransac_core.robot.errors import ReleaseError, RobotError, SafetyError, VacuumError
+from moransac_core.robot.interface import Robot
+from moransac_core.robot.safety import check_motion, check_path, check_pose
 
 __all__ = ['STAGES', 'PickController', 'PickOutcome', 'PickPlan', 'Waypoint', 'execute_pick',
            'plan_pick']

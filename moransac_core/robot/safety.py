@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from moransac_core.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix
 from moransac_core.robot.errors import SafetyError
-from moransac_core.robot.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 if TYPE_CHECKING:
     from moransac_core.robot.config import SafetyConfig

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from moransac_core.geometry.transforms import rotvec_to_matrix
 from moransac_core.robot.config import RobotConfig, SafetyConfig
 from moransac_core.robot.errors import (
     CellSetupError,
@@ -65,7 +66,6 @@ from moransac_core.robot.errors import (
 from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
-from moransac_core.robot.transforms import rotvec_to_matrix
 
 __all__ = ['UrRtdeRobot', 'import_rtde', 'probe_controller', 'rotation_angle', 'safety_error']
 

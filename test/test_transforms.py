@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from moransac_core.robot.transforms import (
+from moransac_core.geometry.transforms import (
     as_transform,
     invert_transform,
     matrix_to_pose,

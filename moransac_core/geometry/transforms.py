@@ -1,5 +1,5 @@
 """
-UR pose vectors and homogeneous transforms.
+Rigid transforms: UR pose vectors, homogeneous matrices, quaternions, tool rotations.
 
 A UR pose is ``[x, y, z, rx, ry, rz]``: a position in metres and a rotation vector
 (axis times angle, radians), as ``getActualTCPPose`` returns and ``moveL`` takes. ``T_a_b`` is a
@@ -26,6 +26,7 @@ __all__ = [
     'pose_to_matrix',
     'quaternion_to_matrix',
     'rotation_from_approach',
+    'rotation_to_quaternion',
     'rotvec_to_matrix',
     'rotvec_to_matrix_naive',
     'transform_points',
@@ -167,7 +168,8 @@ def translation_quaternion_to_matrix(translation_m: object, quaternion_xyzw: obj
     return T
 
 
-def rotation_from_approach(approach: object, yaw_ref: object = (1.0, 0.0, 0.0)) -> np.ndarray:
+def rotation_from_approach(approach: object, yaw_ref: object | None = (1.0, 0.0, 0.0)
+                           ) -> np.ndarray:
     """
     Return a (3, 3) tool rotation whose z axis is ``approach``.
 
@@ -176,7 +178,8 @@ def rotation_from_approach(approach: object, yaw_ref: object = (1.0, 0.0, 0.0)) 
     approach : (3,) direction the tool moves in to touch the surface (into it); normalised.
     yaw_ref : (3,) the tool's x axis is this direction projected onto the plane normal to
         ``approach``; when it is (nearly) parallel to ``approach``, the frame's x and then y
-        axes are tried instead.
+        axes are tried instead. None: whichever of the frame's x and y axes is less parallel
+        to ``approach``.
 
     Returns
     -------
@@ -188,6 +191,8 @@ def rotation_from_approach(approach: object, yaw_ref: object = (1.0, 0.0, 0.0)) 
     if norm < _SMALL:
         raise ValueError('approach must not be zero')
     z = z / norm
+    if yaw_ref is None:
+        yaw_ref = (1.0, 0.0, 0.0) if abs(z[0]) < 0.9 else (0.0, 1.0, 0.0)
     for ref in (_vector(yaw_ref, 3, 'yaw_ref'), np.array([1.0, 0, 0]), np.array([0, 1.0, 0])):
         x = ref - (ref @ z) * z
         if np.linalg.norm(x) > 1e-3 * max(1.0, float(np.linalg.norm(ref))):
@@ -206,3 +211,25 @@ def pose_from_approach(point: object, approach: object,
     """
     return np.concatenate([_vector(point, 3, 'point'),
                            matrix_to_rotvec(rotation_from_approach(approach, yaw_ref))])
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a (3, 3) rotation matrix."""
+    R = np.asarray(rotation, np.float64)
+    trace = np.trace(R)
+    candidates = np.array([1 + 2 * R[0, 0] - trace, 1 + 2 * R[1, 1] - trace,
+                           1 + 2 * R[2, 2] - trace, 1 + trace])
+    k = int(np.argmax(candidates))
+    q = np.empty(4)
+    q[k] = np.sqrt(max(candidates[k], 0.0)) / 2
+    s = 1 / (4 * q[k])
+    if k == 3:
+        q[:3] = s * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    elif k == 0:
+        q[[1, 2, 3]] = s * np.array([R[0, 1] + R[1, 0], R[0, 2] + R[2, 0], R[2, 1] - R[1, 2]])
+    elif k == 1:
+        q[[0, 2, 3]] = s * np.array([R[0, 1] + R[1, 0], R[1, 2] + R[2, 1], R[0, 2] - R[2, 0]])
+    else:
+        q[[0, 1, 3]] = s * np.array([R[0, 2] + R[2, 0], R[1, 2] + R[2, 1], R[1, 0] - R[0, 1]])
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
