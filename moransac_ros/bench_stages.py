@@ -29,7 +29,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from moransac_core.benchmarks import markdown, resolution_frames
-from moransac_core.grasp import summarize_clusters
+from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
 from moransac_core.io.frames import Frame
 from moransac_core.methods import make_segmenter

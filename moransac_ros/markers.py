@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -10,9 +11,12 @@ from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from moransac_core.geometry.clusters import ClusterSet
 from moransac_core.geometry.transforms import rotation_to_quaternion
-from moransac_core.grasp import ClusterSet, GraspChoice
 from moransac_core.visualize import label_colors
+
+if TYPE_CHECKING:  # the segmenter draws planes without importing grasping
+    from moransac_core.grasp import GraspChoice
 
 __all__ = ['NORMAL_LENGTH_M', 'WAYPOINT_LIFETIME_S', 'grasp_marker', 'plane_markers', 'pose_msg',
            'waypoint_markers']

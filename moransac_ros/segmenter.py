@@ -41,7 +41,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from moransac_core.bag import RgbdTopics
 from moransac_core.errors import ConfigError, FrameError
-from moransac_core.grasp import summarize_clusters
+from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.inference.config import RUNTIMES
 from moransac_core.io.frames import Frame
 from moransac_core.merge import MergeConfig

@@ -7,11 +7,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from moransac_core.errors import ConfigError
+from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.geometry.transforms import rotation_to_quaternion
 from moransac_core.grasp import (
     GraspConfig,
     select_grasp,
-    summarize_clusters,
 )
 
 

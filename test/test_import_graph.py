@@ -95,3 +95,11 @@ def test_the_emulator_keeps_its_first_command_line() -> None:
                                 text=True, timeout=60, cwd=ROOT)
         assert result.returncode == 0, result.stderr
         assert '--contact-z' in result.stdout and '--vacuum-never' in result.stdout
+
+
+def test_the_segmenter_node_loads_no_grasping_or_robot_module() -> None:
+    code = ('import sys, moransac_ros.segmenter; print(sorted(m for m in sys.modules if '
+            "m.startswith(('moransac_core.grasp', 'moransac_core.robot'))))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.strip().splitlines()
+    assert out[-1] == '[]'

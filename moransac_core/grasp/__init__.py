@@ -1,8 +1,7 @@
 """
-Suction grasp targets from plane clusters.
+Suction grasp targets from plane clusters (their geometry:
+:func:`moransac_core.geometry.clusters.summarize_clusters`).
 
-* :mod:`~moransac_core.grasp.clusters`: :class:`ClusterSet`, per-cluster centroid, plane,
-  in-plane axes and extents of a labelled cloud, vectorised over clusters.
 * :mod:`~moransac_core.grasp.config`: :class:`GraspConfig`, the strategy (``STRATEGIES``),
   the cup and the scoring weights.
 * :mod:`~moransac_core.grasp.select`: :func:`select_grasp` (a labelled cloud) and
@@ -15,7 +14,6 @@ Suction grasp targets from plane clusters.
 """
 
 from moransac_core.grasp.candidates import CandidateFileError, GraspCandidates
-from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import STRATEGIES, GraspConfig
 from moransac_core.grasp.select import (
     GraspChoice,
@@ -28,7 +26,6 @@ from moransac_core.grasp.select import (
 __all__ = [
     'STRATEGIES',
     'CandidateFileError',
-    'ClusterSet',
     'GraspCandidates',
     'GraspChoice',
     'GraspConfig',
@@ -36,5 +33,4 @@ __all__ = [
     'SkippedCluster',
     'select_grasp',
     'select_grasp_in_frame',
-    'summarize_clusters',
 ]

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from moransac_core.geometry.cloud import valid_points as cloud_points
+from moransac_core.geometry.clusters import ClusterSet, summarize_clusters
 from moransac_core.geometry.transforms import rotation_from_approach
 from moransac_core.grasp.candidates import GraspCandidates
-from moransac_core.grasp.clusters import ClusterSet, summarize_clusters
 from moransac_core.grasp.config import GraspConfig
 from moransac_core.grasp.seal import clearance_score, cup_spots, max_tilt_cos, tilt_cos
 from moransac_core.io.frames import Frame

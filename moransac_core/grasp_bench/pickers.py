@@ -118,7 +118,7 @@ def centroid_rule(frame: Frame, labels: np.ndarray, min_points: int = 200,
     normal. No planarity or size filter (a reference for tests and the ground-truth row).
     """
     from moransac_core.geometry.cloud import valid_points
-    from moransac_core.grasp.clusters import summarize_clusters
+    from moransac_core.geometry.clusters import summarize_clusters
 
     start = time.perf_counter()
     valid, xyz = valid_points(frame.depth_m, frame.K)
