@@ -27,13 +27,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
 from moransac_core.bag import RgbdTopics
 from moransac_core.io.datasets import DEMO_FRAMES
-from moransac_ros.conversions import numpy_to_image, stamp_to_ns
+from moransac_ros.conversions import ns_to_stamp, numpy_to_image, stamp_to_ns
 from moransac_ros.demo import lab_frames
 from moransac_ros.harness import NodeProcess, Probe, Progress, Received
 from moransac_ros.qos import input_qos
@@ -66,8 +65,7 @@ class Feeder:
         """Publish frame ``index`` (cycling) with a fresh stamp; return the stamp (ns)."""
         color, depth, info = self.frames[index % len(self.frames)]
         stamp_ns = time.time_ns()
-        header = Header(stamp=Time(sec=stamp_ns // 1_000_000_000,
-                                   nanosec=stamp_ns % 1_000_000_000), frame_id=self.frame_id)
+        header = Header(stamp=ns_to_stamp(stamp_ns), frame_id=self.frame_id)
         for msg in (info, color, depth):
             msg.header = header
         self._info.publish(info)

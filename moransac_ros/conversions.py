@@ -27,6 +27,7 @@ __all__ = [
     'image_to_numpy',
     'label_image',
     'labelled_cloud',
+    'ns_to_stamp',
     'numpy_to_image',
     'pack_rgb',
     'pointcloud2_to_array',
@@ -75,6 +76,13 @@ def _byte_array(array: np.ndarray) -> array_module.array:
 def stamp_to_ns(stamp: Time) -> int:
     """Nanoseconds of a ``builtin_interfaces/Time``."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(stamp_ns: int) -> Time:
+    """The ``builtin_interfaces/Time`` of ``stamp_ns`` nanoseconds (the inverse of
+    :func:`stamp_to_ns`)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 # --------------------------------------------------------------------------- images

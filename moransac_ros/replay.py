@@ -21,13 +21,13 @@ import time
 from typing import Any
 
 import rclpy
-from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from moransac_core.bag import BagError, BagReader, open_bag
 from moransac_core.errors import ConfigError
+from moransac_ros.conversions import ns_to_stamp
 from moransac_ros.params import ParamSpec, declare_parameters
 from moransac_ros.qos import output_qos, replay_qos
 from moransac_ros.runner import run_node
@@ -155,8 +155,7 @@ class ReplayNode(Node):
         """Publish ``stamp_ns`` on ``/clock``, never going back."""
         stamp_ns = max(stamp_ns, self._clock_ns)
         self._clock_ns = stamp_ns
-        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-        self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        self._clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
 
     def close(self) -> None:
         """Close the bag."""

@@ -236,3 +236,11 @@ def test_camera_info_warnings_for_distortion_and_a_p_unlike_k() -> None:
     for p in (other, shifted):
         warnings = camera_info_warnings(CameraInfo(k=K, p=p))
         assert len(warnings) == 1 and 'differs from K' in warnings[0]
+
+
+def test_stamps_round_trip_through_nanoseconds() -> None:
+    from moransac_ros.conversions import ns_to_stamp, stamp_to_ns
+
+    for ns in (0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789):
+        stamp = ns_to_stamp(ns)
+        assert 0 <= stamp.nanosec < 1_000_000_000 and stamp_to_ns(stamp) == ns
