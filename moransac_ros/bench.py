@@ -30,7 +30,7 @@ import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
-from moransac_core.bag import RgbdTopics
+from moransac_core.io.bag import RgbdTopics
 from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_ros.conversions import ns_to_stamp, numpy_to_image, stamp_to_ns
 from moransac_ros.demo import lab_frames

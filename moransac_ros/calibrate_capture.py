@@ -57,7 +57,6 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, Image
 
-from moransac_core.bag import RgbdTopics
 from moransac_core.calibration.capture import (
     calibration_poses,
     capture_views,
@@ -67,6 +66,7 @@ from moransac_core.calibration.charuco import ARUCO_DICTIONARIES, BoardSpec
 from moransac_core.calibration.views import VIEWS_FILE, Intrinsics, load_views
 from moransac_core.config_checks import is_number
 from moransac_core.errors import ConfigError, MoransacError
+from moransac_core.io.bag import RgbdTopics
 from moransac_core.robot import RobotError, RobotSetup, load_robot_config, make_robot
 from moransac_core.robot.interface import Robot
 from moransac_ros.conversions import (

@@ -36,9 +36,9 @@ from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-from moransac_core.bag import RgbdTopics, write_rgbd_bag
 from moransac_core.errors import FrameError, MethodUnavailableError
 from moransac_core.geometry.clusters import summarize_clusters
+from moransac_core.io.bag import RgbdTopics, write_rgbd_bag
 from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_core.io.frames import Frame
 from moransac_core.methods import DEMO_METHOD_PREFERENCE

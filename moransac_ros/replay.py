@@ -25,8 +25,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from moransac_core.bag import BagError, BagReader, open_bag
 from moransac_core.errors import ConfigError
+from moransac_core.io.bag import BagError, BagReader, open_bag
 from moransac_ros.conversions import ns_to_stamp
 from moransac_ros.params import ParamSpec, declare_parameters
 from moransac_ros.qos import output_qos, replay_qos

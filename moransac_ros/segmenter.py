@@ -39,10 +39,10 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from moransac_core.bag import RgbdTopics
 from moransac_core.errors import ConfigError, FrameError
 from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.inference.config import RUNTIMES
+from moransac_core.io.bag import RgbdTopics
 from moransac_core.io.frames import Frame
 from moransac_core.merge import MergeConfig
 from moransac_core.methods import METHODS

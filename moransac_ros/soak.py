@@ -28,7 +28,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import PointCloud2
 
-from moransac_core.bag import write_rgbd_bag
+from moransac_core.io.bag import write_rgbd_bag
 from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_ros.bench import machine
 from moransac_ros.demo import IMAGE_DEPTH_OVERRIDES, lab_frames

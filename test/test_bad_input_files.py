@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from helpers import analytic_frame
 
-from moransac_core.bag import BagError, BagWriter, open_bag, write_rgbd_bag
 from moransac_core.errors import ConfigError, FrameError
+from moransac_core.io.bag import BagError, BagWriter, open_bag, write_rgbd_bag
 from moransac_core.io.frames import Frame, frame_from_arrays, load_frame, validate_frame
 
 H, W = 4, 5

@@ -1,4 +1,4 @@
-"""rosbag2 reading and writing in both storages, without ROS (moransac_core.bag)."""
+"""rosbag2 reading and writing in both storages, without ROS (moransac_core.io.bag)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import analytic_frame
 
-from moransac_core.bag import (
+from moransac_core.io.bag import (
     STORAGES,
     BagError,
     BagWriter,

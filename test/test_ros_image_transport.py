@@ -17,7 +17,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
-from moransac_core.bag import BagWriter, RgbdTopics, camera_info_message
+from moransac_core.io.bag import BagWriter, RgbdTopics, camera_info_message
 from moransac_ros.conversions import (
     ConversionError,
     image_to_numpy,

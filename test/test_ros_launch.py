@@ -20,7 +20,7 @@ import pytest
 import yaml
 from helpers import analytic_frame
 
-from moransac_core.bag import RgbdTopics, write_rgbd_bag
+from moransac_core.io.bag import RgbdTopics, write_rgbd_bag
 from moransac_ros.grasp_planner import MARKER_TOPIC, POSE_TOPIC
 from moransac_ros.segmenter import CLUSTERS_TOPIC, PLANES_TOPIC
 

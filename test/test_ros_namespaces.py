@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from helpers import analytic_frame
 from sensor_msgs.msg import Image, PointCloud2
 
-from moransac_core.bag import RgbdTopics, write_rgbd_bag
+from moransac_core.io.bag import RgbdTopics, write_rgbd_bag
 from moransac_ros.conversions import image_to_numpy, pointcloud2_to_array, stamp_to_ns
 from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.replay import publish_name

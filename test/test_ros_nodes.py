@@ -22,7 +22,7 @@ from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from moransac_core.bag import (
+from moransac_core.io.bag import (
     BagWriter,
     RgbdTopics,
     camera_info_message,
