@@ -141,7 +141,7 @@ def test_train_config_precision_and_the_deprecated_autocast_flag() -> None:
 
 def test_segmenter_auto_follows_the_capability_and_the_measurement(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    import moransac_core.inference.pipeline as pipeline
+    import moransac_core.inference.mo_ransac as pipeline
 
     monkeypatch.setattr(precision_module, 'native_bf16', lambda: (False, 'mocked: no bf16'))
     monkeypatch.setattr(pipeline, 'measure_forward', lambda run, repeats: _never())

@@ -3,7 +3,7 @@ MO-RANSAC inference: the pipeline that runs split, DPC, per-cluster RANSAC and m
 
 * :mod:`~moransac_core.inference.config`: :class:`MORansacConfig`, every parameter, in
   metres, and the variants (``rgbd``, ``depth``, ``fps-postprocess``).
-* :mod:`~moransac_core.inference.pipeline`: :class:`MORansacSegmenter` (the
+* :mod:`~moransac_core.inference.mo_ransac`: :class:`MORansacSegmenter` (the
   :class:`~moransac_core.segmentation.PlaneSegmenter` of the three variants) and its stages,
   each usable on its own.
 
@@ -19,7 +19,7 @@ from moransac_core.inference.config import (
     WEIGHTS_DIR,
     MORansacConfig,
 )
-from moransac_core.inference.pipeline import (
+from moransac_core.inference.mo_ransac import (
     STAGES,
     VOTE_NEIGHBOURS,
     MORansacSegmenter,

@@ -409,11 +409,11 @@ def inference_layout(frame: Frame, rng: np.random.Generator, data: DataConfig,
 
     The cloud is ``rgbd_to_cloud`` with ``data.cloud_points`` and ``data.normals_knn`` (what
     ``prepare_cloud`` does, with the sample's own generator), augmented, then split by the
-    inference's :func:`~moransac_core.inference.pipeline.split_parts` on its features; the
+    inference's :func:`~moransac_core.inference.mo_ransac.split_parts` on its features; the
     network sample is ``data.num_points`` of its points, uniformly without replacement (as
     ``max_network_points``). Raises a TrainingError for too few valid pixels.
     """
-    from moransac_core.inference.pipeline import split_parts
+    from moransac_core.inference.mo_ransac import split_parts
 
     cloud = rgbd_to_cloud(frame.rgb, frame.depth_m, frame.K, normals_knn=data.normals_knn,
                           num_points=data.cloud_points, rng=rng)

@@ -272,7 +272,7 @@ def regime_clusters(regime: RegimeFrame, votes: np.ndarray, seeds_per_part: int,
     """
     from scipy.spatial import cKDTree
 
-    from moransac_core.inference.pipeline import VOTE_NEIGHBOURS, assign_part
+    from moransac_core.inference.mo_ransac import VOTE_NEIGHBOURS, assign_part
 
     votes = np.asarray(votes, np.float64)
     m = len(votes)
