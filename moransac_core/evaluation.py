@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from moransac_core.errors import FrameError
+from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
+from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
 from moransac_core.metrics import evaluate_labels
-from moransac_core.pipeline import PipelineConfig, prepare_cloud, segment_frame
-from moransac_core.segmentation import PlaneSegmenter
 
 METRICS = ('voi', 'ri', 'sc')
 OBJECT_METRIC = 'object_purity_err'

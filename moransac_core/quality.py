@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from moransac_core.inference.frame import FrameResult
 from moransac_core.io.frames import Frame
-from moransac_core.pipeline import FrameResult
 
 
 def cluster_quality(frame: Frame, result: FrameResult) -> dict[str, float]:

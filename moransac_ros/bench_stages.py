@@ -30,11 +30,11 @@ from std_msgs.msg import Header
 
 from moransac_core.benchmarks import markdown, resolution_frames
 from moransac_core.geometry.clusters import summarize_clusters
+from moransac_core.inference.frame import PipelineConfig, segment_frame
+from moransac_core.inference.methods import make_segmenter
+from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
 from moransac_core.io.frames import Frame
-from moransac_core.methods import make_segmenter
-from moransac_core.pipeline import PipelineConfig, segment_frame
-from moransac_core.segmentation import PlaneSegmenter
 from moransac_ros.conversions import labelled_cloud, numpy_to_image, rgbd_frame
 from moransac_ros.markers import plane_markers
 

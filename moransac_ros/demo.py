@@ -38,10 +38,10 @@ from visualization_msgs.msg import MarkerArray
 
 from moransac_core.errors import FrameError, MethodUnavailableError
 from moransac_core.geometry.clusters import summarize_clusters
+from moransac_core.inference.methods import DEMO_METHOD_PREFERENCE
 from moransac_core.io.bag import RgbdTopics, write_rgbd_bag
 from moransac_core.io.datasets import DEMO_FRAMES
 from moransac_core.io.frames import Frame
-from moransac_core.methods import DEMO_METHOD_PREFERENCE
 from moransac_core.visualize import overlay, save_png, side_by_side
 from moransac_ros.conversions import pointcloud2_to_array, stamp_to_ns
 from moransac_ros.harness import NodeProcess, Probe, Progress, Received
@@ -74,7 +74,7 @@ def lab_frames(folder: Path) -> list[tuple[str, Frame]]:
 
 def pick_method(preference: tuple[str, ...] = DEMO_METHOD_PREFERENCE) -> str:
     """The first method of ``preference`` that can run in this build."""
-    from moransac_core.methods import make_segmenter
+    from moransac_core.inference.methods import make_segmenter
 
     for name in preference[:-1]:
         try:

@@ -9,7 +9,7 @@ compressedDepth`` the depth on ``<depth>/compressedDepth``, see
 :mod:`moransac_ros.image_transport`), pairs colour and depth by stamp and hands the pair to a
 worker thread through a latest-frame slot: callbacks never block, a frame still waiting when
 the next one arrives is dropped and counted. The worker decodes and converts, calls
-:func:`moransac_core.pipeline.segment_frame` and publishes ``moransac/labels`` (Image
+:func:`moransac_core.inference.frame.segment_frame` and publishes ``moransac/labels`` (Image
 ``32SC1``, the colour image's size, frame and stamp; 0 = unassigned or invalid depth),
 ``moransac/clusters`` (PointCloud2, every valid-depth pixel with its label, in pixel order)
 and ``moransac/planes`` (MarkerArray). Every ``diagnostics_period_s`` it publishes its counts
@@ -42,13 +42,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 from moransac_core.errors import ConfigError, FrameError
 from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.inference.config import RUNTIMES
+from moransac_core.inference.frame import PipelineConfig, segment_frame
+from moransac_core.inference.methods import METHODS
+from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.bag import RgbdTopics
 from moransac_core.io.frames import Frame
 from moransac_core.merge import MergeConfig
-from moransac_core.methods import METHODS
-from moransac_core.pipeline import PipelineConfig, segment_frame
 from moransac_core.precision import PRECISIONS
-from moransac_core.segmentation import PlaneSegmenter
 from moransac_ros.conversions import (
     ConversionError,
     camera_info_warnings,
@@ -199,7 +199,7 @@ class SegmenterNode(Node):
         ConfigError when it cannot be built (unknown method, missing weights, bad merge
         thresholds).
         """
-        from moransac_core.methods import make_segmenter
+        from moransac_core.inference.methods import make_segmenter
 
         values = self._values
         return make_segmenter(values['method'], seed=values['pipeline.seed'],

@@ -64,9 +64,9 @@ def flat_inputs(network_input: torch.Tensor, hierarchy: Hierarchy) -> dict[str, 
 
 def load_features(frames_dir: Path | None, points: int, frame: int, seed: int) -> np.ndarray:
     """A random sorted ``points``-row subset of one real frame's features (N, 9)."""
+    from moransac_core.inference.frame import PipelineConfig, prepare_cloud
     from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
     from moransac_core.io.frames import Frame
-    from moransac_core.pipeline import PipelineConfig, prepare_cloud
 
     frames = [f for _, f in iter_frames(frames_dir or DEMO_FRAMES) if isinstance(f, Frame)]
     if not frames:

@@ -105,7 +105,7 @@ def test_grasp_of_a_missing_frame_answers_ok_false(files: dict) -> None:
 def test_serve_answers_every_bad_line_and_goes_on(files: dict) -> None:
     from moransac_core.grasp import GraspConfig
     from moransac_core.grasp.service import GraspService, serve
-    from moransac_core.pipeline import PipelineConfig
+    from moransac_core.inference.frame import PipelineConfig
 
     service = GraspService('ransac', GraspConfig(), PipelineConfig(num_points=4000))
     lines = ['not json', '[1, 2]', '{"frame": 5}', '{"picture": "a.npz"}', '',

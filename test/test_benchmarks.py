@@ -11,8 +11,8 @@ from helpers import analytic_frame
 from moransac_core import benchmarks
 from moransac_core.cli import main
 from moransac_core.inference import STAGES, MORansacConfig, MORansacSegmenter
+from moransac_core.inference.frame import FrameResult, PipelineConfig
 from moransac_core.io.frames import save_frame
-from moransac_core.pipeline import FrameResult, PipelineConfig
 from moransac_core.quality import cluster_quality
 
 # Exact planes of the analytic frame's labels 1..3 (z = 0.8, 0.7, 0.65; normals face the camera).

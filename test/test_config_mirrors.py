@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from moransac_core.grasp import GraspConfig
+from moransac_core.inference.frame import PipelineConfig
+from moransac_core.inference.methods import METHODS
 from moransac_core.merge import MergeConfig
-from moransac_core.methods import METHODS
-from moransac_core.pipeline import PipelineConfig
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from moransac_core.grasp import GraspConfig, select_grasp_in_frame
-from moransac_core.methods import make_segmenter
-from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.inference.frame import PipelineConfig, segment_frame
+from moransac_core.inference.methods import make_segmenter
 from moransac_core.synthetic import SyntheticConfig, generate_frame
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,8 +24,8 @@ SMALL = SyntheticConfig(image_width_px=320, image_height_px=240, fx_px=307.5, fy
 _SCRIPT = """
 import hashlib, sys
 import numpy as np
-from moransac_core.methods import make_segmenter
-from moransac_core.pipeline import PipelineConfig, segment_frame
+from moransac_core.inference.methods import make_segmenter
+from moransac_core.inference.frame import PipelineConfig, segment_frame
 from moransac_core.synthetic import SyntheticConfig, generate_frame
 config = SyntheticConfig(image_width_px=320, image_height_px=240, fx_px=307.5, fy_px=307.5,
                          cx_px=160.0, cy_px=120.0)

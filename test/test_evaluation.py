@@ -16,9 +16,9 @@ from moransac_core.evaluation import (
     report_from_json,
 )
 from moransac_core.geometry.cloud import Cloud
+from moransac_core.inference.frame import PipelineConfig
+from moransac_core.inference.segmenter import Segmentation
 from moransac_core.io.frames import Frame
-from moransac_core.pipeline import PipelineConfig
-from moransac_core.segmentation import Segmentation
 
 VOXELS_M = [0.0, 0.005]
 

@@ -207,8 +207,7 @@ def test_ros_32fc1_depth_treats_inf_the_same_way() -> None:
 
 def test_bench_merge_runs_every_listed_method(tmp_path: Path,
                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    from moransac_core import methods
-    from moransac_core.inference import MORansacConfig, MORansacSegmenter
+    from moransac_core.inference import MORansacConfig, MORansacSegmenter, methods
 
     built = []
 

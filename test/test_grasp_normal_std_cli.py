@@ -18,8 +18,8 @@ from moransac_core.grasp.service import GraspService
 from moransac_core.grasp_bench import normal_std
 from moransac_core.grasp_bench.normal_std import METHOD, NormalStdPick
 from moransac_core.grasp_bench.scenes import scene_from_objects
+from moransac_core.inference.frame import PipelineConfig
 from moransac_core.io.frames import Frame, save_frame
-from moransac_core.pipeline import PipelineConfig
 from moransac_core.synthetic import SyntheticConfig, render_frame
 from moransac_core.synthetic.camera import intrinsics
 from moransac_core.synthetic.objects import SceneObject

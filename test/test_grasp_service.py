@@ -13,8 +13,8 @@ from helpers import analytic_frame
 
 from moransac_core.grasp import GraspConfig
 from moransac_core.grasp.service import GraspService, serve
+from moransac_core.inference.frame import PipelineConfig
 from moransac_core.io.frames import save_frame
-from moransac_core.pipeline import PipelineConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ('--method', 'fps-postprocess', '--num-points', '4000')
@@ -70,7 +70,7 @@ def test_serve_answers_every_request_on_its_own_line(frame_path: Path, tmp_path:
 
 def test_the_segmenter_loads_once_and_errors_do_not_end_the_service(
         frame_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import moransac_core.methods as methods
+    import moransac_core.inference.methods as methods
 
     built = []
     real = methods.make_segmenter

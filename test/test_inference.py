@@ -20,9 +20,9 @@ from moransac_core.inference import (
     fit_planes_by_label,
     split_parts,
 )
-from moransac_core.methods import METHODS, make_segmenter
+from moransac_core.inference.methods import METHODS, make_segmenter
+from moransac_core.inference.segmenter import Segmentation
 from moransac_core.model import DPCConfig, DPCNet, save_checkpoint
-from moransac_core.segmentation import Segmentation
 
 SMALL = dict(sa_centroids=(256, 64, 16, 8), sa_neighbours=(16, 16, 8, 4),
              sa_mlps=((16, 16, 32), (32, 32, 64), (64, 64, 64), (64, 64, 64)),

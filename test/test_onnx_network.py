@@ -10,9 +10,9 @@ import torch
 
 from moransac_core.errors import ConfigError
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
+from moransac_core.inference.frame import PipelineConfig, prepare_cloud
 from moransac_core.inference.onnx_network import onnxruntime_version
 from moransac_core.io.datasets import DEMO_FRAMES, load_png_pair
-from moransac_core.pipeline import PipelineConfig, prepare_cloud
 
 needs_ort = pytest.mark.skipif(onnxruntime_version() is None,
                                reason='onnxruntime or onnx is not installed')

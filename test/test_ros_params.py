@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from moransac_core.errors import ConfigError
+from moransac_core.inference.frame import PipelineConfig
 from moransac_core.merge import MergeConfig
-from moransac_core.pipeline import PipelineConfig
 from moransac_ros.params import (
     ParamSpec,
     attribute_docs,

@@ -105,7 +105,7 @@ def test_demo_prints_progress_and_picks_the_first_frame_with_a_target(
 
 def test_the_node_stage_bench_times_every_step_of_the_worker() -> None:
     from moransac_core.inference import MORansacConfig, MORansacSegmenter
-    from moransac_core.pipeline import PipelineConfig
+    from moransac_core.inference.frame import PipelineConfig
     from moransac_ros.bench_stages import node_stage_times
 
     segmenter = MORansacSegmenter(MORansacConfig(variant='fps-postprocess', seeds_per_part=8))

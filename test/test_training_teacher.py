@@ -220,7 +220,7 @@ def test_config_values_of_the_new_options() -> None:
 def test_smoke_run_writes_weights_inference_loads(label_source: str, tmp_path: Path,
                                                   tiny_frame: object) -> None:
     from moransac_core.inference import MORansacConfig, MORansacSegmenter
-    from moransac_core.pipeline import PipelineConfig, segment_frame
+    from moransac_core.inference.frame import PipelineConfig, segment_frame
 
     npz = tmp_path / 'npz'
     save_frame(npz / 'real.npz', dataclasses.replace(tiny_frame, labels=None, objects=None))

@@ -2,7 +2,7 @@
 The classical plane segmenters the paper compares against, behind one interface.
 
 ``make_baseline(name, config=None, seed=0)`` returns a
-:class:`~moransac_core.segmentation.PlaneSegmenter` for each name in
+:class:`~moransac_core.inference.segmenter.PlaneSegmenter` for each name in
 :data:`BASELINE_METHODS`: iterative Open3D RANSAC (``ransac``), Graph-Cut RANSAC
 (``gc-ransac``), MAGSAC (``magsac``), MAGSAC++ (``magsac++``), Oriented Point Sampling
 (``ops``) and Open3D planar patches (``o3d-patches``). The single-model estimators are turned

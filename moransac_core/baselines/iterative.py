@@ -38,7 +38,7 @@ from scipy.spatial import cKDTree
 from moransac_core.baselines.config import IterativeConfig
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd
-from moransac_core.segmentation import Segmentation
+from moransac_core.inference.segmenter import Segmentation
 
 PlaneFitter = Callable[[np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]]
 """

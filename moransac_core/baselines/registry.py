@@ -20,7 +20,7 @@ from moransac_core.baselines.o3d_patches import O3dPatchesSegmenter
 from moransac_core.baselines.open3d_ransac import Open3dRansacSegmenter
 from moransac_core.baselines.ops import OpsSegmenter
 from moransac_core.errors import ConfigError
-from moransac_core.segmentation import PlaneSegmenter
+from moransac_core.inference.segmenter import PlaneSegmenter
 
 BASELINE_METHODS = ('ransac', 'gc-ransac', 'magsac', 'magsac++', 'ops', 'o3d-patches')
 """The names :func:`make_baseline` accepts, in the paper's order plus the two Open3D ones."""

@@ -14,8 +14,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from moransac_core.errors import MethodUnavailableError
-from moransac_core.pipeline import PipelineConfig
-from moransac_core.segmentation import PlaneSegmenter
+from moransac_core.inference.frame import PipelineConfig
+from moransac_core.inference.segmenter import PlaneSegmenter
 
 __all__ = ['add_pipeline_options', 'first_available', 'float_triple', 'floats', 'make_method',
            'non_negative_int', 'pipeline_config', 'positive_float', 'positive_int',
@@ -122,7 +122,7 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
     A learned method's network precision (``--precision auto`` resolves it by the CPU) is
     printed once on stderr unless ``--quiet``.
     """
-    from moransac_core.methods import make_segmenter
+    from moransac_core.inference.methods import make_segmenter
 
     segmenter = make_segmenter(name, seed=args.sample_seed, weights=args.weights,
                                precision=args.precision, runtime=args.runtime)

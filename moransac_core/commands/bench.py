@@ -15,7 +15,7 @@ from moransac_core.commands.args import (
     split_list,
 )
 from moransac_core.errors import ConfigError, FrameError
-from moransac_core.segmentation import PlaneSegmenter
+from moransac_core.inference.segmenter import PlaneSegmenter
 
 __all__ = ['HELP', 'NAME', 'WHAT', 'add_arguments', 'run']
 
@@ -65,7 +65,7 @@ def _sizes(args: argparse.Namespace, default: list[str]) -> list[int]:
 
 
 def _check_methods(args: argparse.Namespace) -> None:
-    from moransac_core.methods import LEARNED_METHODS
+    from moransac_core.inference.methods import LEARNED_METHODS
 
     if not args.methods:
         raise ConfigError('--methods is empty')

@@ -25,7 +25,7 @@ PICK_COLOURS = {'highest_centroid': (255, 0, 255), 'seal_aware': (0, 255, 0)}
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac demo`` to ``parser``."""
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     parser.add_argument('--frames', type=Path, default=None,
                         help='frame folder (default: lab)')
@@ -37,9 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Overlays and ``summary.md`` of the lab frames in ``args.out``; exit 1 on frame errors."""
+    from moransac_core.inference.frame import segment_frame
+    from moransac_core.inference.methods import DEMO_METHOD_PREFERENCE
     from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
-    from moransac_core.methods import DEMO_METHOD_PREFERENCE
-    from moransac_core.pipeline import segment_frame
     from moransac_core.quality import cluster_quality
     from moransac_core.visualize import overlay, save_png, side_by_side
 

@@ -27,7 +27,7 @@ HELP = 'score methods against ground-truth plane labels'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac eval`` to ``parser``."""
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument('--frames', type=Path, help='folder (or file) of labelled frames')
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         plot_voxel_sweep,
         report_from_json,
     )
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     names = args.methods or list(METHODS)
     segmenters = {}

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac grasp`` to ``parser``."""
     from moransac_core.grasp import STRATEGIES, GraspConfig
     from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     parser.add_argument('frame', nargs='?', type=Path, default=None,
                         help='frame .npz file, NNNN-color.png of a PNG pair, or a folder of '

@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac grasp-bench`` to ``parser``."""
     from moransac_core.grasp import STRATEGIES
     from moransac_core.grasp_bench.cup import CupConfig
-    from moransac_core.pipeline import PipelineConfig
+    from moransac_core.inference.frame import PipelineConfig
 
     parser.add_argument('--rounds', type=positive_int, default=10, help='rounds per method')
     parser.add_argument('--boxes', type=non_negative_int, default=5,
@@ -83,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check_names(methods: list[str], strategies: list[str]) -> None:
     from moransac_core.grasp import STRATEGIES
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     known = (*METHODS, NORMAL_STD, *EXTRA_METHODS)
     if not methods:
@@ -114,8 +114,8 @@ def build_rows(methods: list[str], strategies: list[str], cup_radius_m: float,
         strategy_rule,
     )
     from moransac_core.grasp_bench.protocol import BenchRow
-    from moransac_core.methods import make_segmenter
-    from moransac_core.pipeline import PipelineConfig
+    from moransac_core.inference.frame import PipelineConfig
+    from moransac_core.inference.methods import make_segmenter
 
     methods = list(dict.fromkeys(methods))
     strategies = list(dict.fromkeys(strategies))

@@ -10,7 +10,7 @@ import numpy as np
 
 from moransac_core.commands.args import add_pipeline_options, make_method, pipeline_config
 from moransac_core.errors import FrameError
-from moransac_core.pipeline import FrameResult
+from moransac_core.inference.frame import FrameResult
 
 __all__ = ['HELP', 'NAME', 'add_arguments', 'run', 'save_result']
 
@@ -20,7 +20,7 @@ HELP = 'segment frame files into plane instances'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``moransac segment`` to ``parser``."""
-    from moransac_core.methods import METHODS
+    from moransac_core.inference.methods import METHODS
 
     parser.add_argument('frames', nargs='+', type=Path,
                         help='frame .npz files, NNNN-color.png halves of PNG pairs (with '
@@ -42,8 +42,8 @@ def save_result(path: Path, result: FrameResult) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``DIR/<frame name>.npz`` per input frame; bad frames reported, exit 1 if any."""
+    from moransac_core.inference.frame import segment_frame
     from moransac_core.io.datasets import iter_frame_paths
-    from moransac_core.pipeline import segment_frame
     from moransac_core.visualize import overlay, save_png
 
     segmenter = make_method(args, args.method)

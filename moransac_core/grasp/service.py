@@ -29,8 +29,8 @@ from typing import Any
 from moransac_core.errors import ConfigError, MoransacError
 from moransac_core.grasp.config import GraspConfig
 from moransac_core.grasp.select import select_grasp_in_frame
+from moransac_core.inference.frame import PipelineConfig, segment_frame
 from moransac_core.io.frames import Frame, load_frame
-from moransac_core.pipeline import PipelineConfig, segment_frame
 
 __all__ = ['GraspService', 'serve']
 
@@ -48,7 +48,7 @@ class GraspService:
                  pipeline: PipelineConfig | None = None, seed: int = 0,
                  weights_path: str | Path | None = None, precision: str = 'auto') -> None:
         from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD
-        from moransac_core.methods import make_segmenter
+        from moransac_core.inference.methods import make_segmenter
 
         self.method = method
         self.config = config if config is not None else GraspConfig()

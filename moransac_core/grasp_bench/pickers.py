@@ -28,8 +28,8 @@ from moransac_core.io.frames import Frame
 
 if TYPE_CHECKING:
     from moransac_core.grasp_bench.normal_std import NormalStdConfig
-    from moransac_core.pipeline import PipelineConfig
-    from moransac_core.segmentation import PlaneSegmenter
+    from moransac_core.inference.frame import PipelineConfig
+    from moransac_core.inference.segmenter import PlaneSegmenter
 
 __all__ = ['CachedLabels', 'LabelPicker', 'NormalStdPicker', 'Pick', 'PickResult', 'Picker',
            'centroid_rule', 'ground_truth_labels', 'ground_truth_source', 'segmentation_labels',
@@ -175,7 +175,7 @@ class CachedLabels:
 def segmentation_labels(segmenter: PlaneSegmenter, pipeline: PipelineConfig | None = None,
                         cache_size: int = 32) -> CachedLabels:
     """A segmentation method's per-pixel plane labels through ``segment_frame``."""
-    from moransac_core.pipeline import PipelineConfig, segment_frame
+    from moransac_core.inference.frame import PipelineConfig, segment_frame
 
     config = pipeline if pipeline is not None else PipelineConfig()
 

@@ -4,7 +4,7 @@ MO-RANSAC inference: the pipeline that runs split, DPC, per-cluster RANSAC and m
 * :mod:`~moransac_core.inference.config`: :class:`MORansacConfig`, every parameter, in
   metres, and the variants (``rgbd``, ``depth``, ``fps-postprocess``).
 * :mod:`~moransac_core.inference.mo_ransac`: :class:`MORansacSegmenter` (the
-  :class:`~moransac_core.segmentation.PlaneSegmenter` of the three variants) and its stages,
+  :class:`~moransac_core.inference.segmenter.PlaneSegmenter` of the three variants) and its stages,
   each usable on its own.
 
 The merge itself (Algorithm 2) is :mod:`moransac_core.merge`; the network is

@@ -18,7 +18,7 @@ from moransac_core.precision import PRECISIONS
 
 METHOD_VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
                    'fps-postprocess': 'fps-postprocess'}
-"""The learned methods by name (:data:`moransac_core.methods.LEARNED_METHODS`) and the
+"""The learned methods by name (:data:`moransac_core.inference.methods.LEARNED_METHODS`) and the
 variant of :class:`MORansacConfig` each runs: the one table of the two names."""
 
 VARIANTS = tuple(METHOD_VARIANTS.values())

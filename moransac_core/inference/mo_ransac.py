@@ -55,6 +55,7 @@ from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_planes_by_label
 from moransac_core.inference.config import MORansacConfig
+from moransac_core.inference.segmenter import Segmentation
 from moransac_core.merge import merge_clusters
 from moransac_core.precision import (
     PrecisionChoice,
@@ -63,7 +64,6 @@ from moransac_core.precision import (
     resolve_precision,
 )
 from moransac_core.ransac import is_valid_plane, ransac_planes_batched
-from moransac_core.segmentation import Segmentation
 
 if TYPE_CHECKING:
     from moransac_core.inference.onnx_network import OnnxNetwork

@@ -9,7 +9,8 @@ pixel it came from (``Cloud.pixel_index``), so one image serves every sample of 
     The plane segments of the full MO-RANSAC post-process without a network: a
     ``MORansacSegmenter(MORansacConfig(variant='fps-postprocess'))`` on the frame's cloud as
     inference builds it (``prepare_cloud`` with the default
-    :class:`~moransac_core.pipeline.PipelineConfig`, so the boundary tests see the depth image),
+    :class:`~moransac_core.inference.frame.PipelineConfig`, so the boundary tests see the
+    depth image),
     each valid pixel labelled by its nearest sampled point (``segment_frame``). Needs no
     labels, so it works on real frames. It costs about 0.7 s a frame, so each frame's image is
     computed once and cached as ``<cache>/<hash>.npz`` (the hash covers the frame's identity
@@ -55,7 +56,7 @@ def teacher_label_image(frame: Frame) -> np.ndarray:
     ``fps-postprocess`` on ``prepare_cloud(frame)`` (32768 points, seed 0), labels brought to
     every valid pixel by its nearest sampled point.
     """
-    from moransac_core.pipeline import segment_frame
+    from moransac_core.inference.frame import segment_frame
 
     return segment_frame(frame, _teacher_segmenter()).labels.astype(np.int32)
 

@@ -7,8 +7,8 @@ from pathlib import Path
 from moransac_core.baselines.registry import BASELINE_METHODS, make_baseline
 from moransac_core.errors import ConfigError
 from moransac_core.inference.config import METHOD_VARIANTS
+from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.merge import MergeConfig
-from moransac_core.segmentation import PlaneSegmenter
 
 __all__ = ['DEMO_METHOD_PREFERENCE', 'LEARNED_METHODS', 'METHODS', 'make_segmenter']
 

@@ -17,8 +17,8 @@ from moransac_core.geometry.cloud import (
     rgbd_to_cloud,
     valid_points,
 )
+from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
-from moransac_core.segmentation import PlaneSegmenter
 
 
 @dataclass(frozen=True)
