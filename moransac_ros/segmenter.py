@@ -43,12 +43,12 @@ from moransac_core.errors import ConfigError, FrameError
 from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.inference.config import RUNTIMES
 from moransac_core.inference.frame import PipelineConfig, segment_frame
+from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.methods import METHODS
+from moransac_core.inference.precision import PRECISIONS
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.bag import RgbdTopics
 from moransac_core.io.frames import Frame
-from moransac_core.merge import MergeConfig
-from moransac_core.precision import PRECISIONS
 from moransac_ros.conversions import (
     ConversionError,
     camera_info_warnings,

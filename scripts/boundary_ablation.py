@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import argparse
 
-from moransac_core.boundaries import BoundaryConfig
 from moransac_core.evaluation import evaluate_methods, markdown_table
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
+from moransac_core.inference.boundaries import BoundaryConfig
 from moransac_core.synthetic import generate_frame
 
 _FIRST = {'free_space_pairs': 3, 'free_space_fraction': 1.0, 'free_space_min_pixels': 2,

@@ -30,8 +30,8 @@ from moransac_core.baselines.o3d_patches import assign_to_patches, refine_patch_
 from moransac_core.baselines.ops import merge_coplanar
 from moransac_core.errors import ConfigError
 from moransac_core.geometry.cloud import Cloud, estimate_normals
+from moransac_core.geometry.ransac import plane_from_three_points, plane_residuals
 from moransac_core.inference.segmenter import Segmentation
-from moransac_core.ransac import plane_from_three_points, plane_residuals
 
 Box = tuple[float, float, float, float, float]  # centre x, y; size x, y, z (metres)
 

@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from moransac_core.boundaries import (
+from moransac_core.errors import ConfigError
+from moransac_core.geometry.cloud import rgbd_to_cloud
+from moransac_core.inference import MORansacConfig, MORansacSegmenter
+from moransac_core.inference.boundaries import (
     BoundaryConfig,
     BoundaryEvidence,
     DepthSeams,
@@ -13,10 +16,7 @@ from moransac_core.boundaries import (
     rgb_to_lab,
     split_at_seams,
 )
-from moransac_core.errors import ConfigError
-from moransac_core.geometry.cloud import rgbd_to_cloud
-from moransac_core.inference import MORansacConfig, MORansacSegmenter
-from moransac_core.merge import MergeConfig, merge_clusters, merge_clusters_naive
+from moransac_core.inference.merge import MergeConfig, merge_clusters, merge_clusters_naive
 
 TABLE_M = 0.8
 TOP_M = 0.7
@@ -435,7 +435,7 @@ def test_the_edge_test_sees_a_colour_change_at_the_boundary_not_inside_a_print()
 
 
 def test_group_medians_are_numpys_median_per_group() -> None:
-    from moransac_core.boundaries import group_medians, group_medians_reference
+    from moransac_core.inference.boundaries import group_medians, group_medians_reference
 
     rng = np.random.default_rng(0)
     groups = rng.integers(0, 40, 3000)
@@ -454,7 +454,7 @@ def test_group_medians_are_numpys_median_per_group() -> None:
 def test_the_compiled_link_list_equals_the_numpy_reference() -> None:
     from scipy.spatial import cKDTree
 
-    from moransac_core.boundaries import _build_unique_links, _unique_links_reference
+    from moransac_core.inference.boundaries import _build_unique_links, _unique_links_reference
     from moransac_core.jit import kernel
 
     unique_links = kernel(_build_unique_links)
@@ -534,7 +534,7 @@ def test_the_window_gives_way_to_the_full_search_for_groups_far_apart() -> None:
 
 
 def test_the_compiled_seam_walk_equals_the_numpy_reference() -> None:
-    from moransac_core.boundaries import _build_walk, _Links, _walk_links_reference
+    from moransac_core.inference.boundaries import _build_walk, _Links, _walk_links_reference
     from moransac_core.jit import kernel
 
     walk = kernel(_build_walk)

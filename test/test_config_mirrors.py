@@ -11,8 +11,8 @@ import yaml
 
 from moransac_core.grasp import GraspConfig
 from moransac_core.inference.frame import PipelineConfig
+from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.methods import METHODS
-from moransac_core.merge import MergeConfig
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

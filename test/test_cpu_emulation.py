@@ -65,7 +65,7 @@ def test_numba_compiles_for_a_cpu_without_avx512() -> None:
 
 @avx2_only
 def test_auto_precision_is_fp32_here() -> None:
-    from moransac_core.precision import forget_resolved, native_bf16, resolve_precision
+    from moransac_core.inference.precision import forget_resolved, native_bf16, resolve_precision
 
     forget_resolved()
     assert native_bf16()[0] is False

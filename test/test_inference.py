@@ -321,7 +321,7 @@ def test_shipped_weights_are_trained_and_segment_a_box(scene, name: str, variant
 
 def test_make_segmenter_takes_the_merge_device_and_weights_of_a_learned_method(
         tmp_path) -> None:
-    from moransac_core.merge import MergeConfig
+    from moransac_core.inference.merge import MergeConfig
 
     merge = MergeConfig(plane_distance_m=0.012, min_plane_fraction=0.7)
     segmenter = make_segmenter('fps-postprocess', merge=merge, device='cpu')

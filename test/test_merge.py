@@ -7,14 +7,14 @@ import pytest
 
 from moransac_core.errors import ConfigError
 from moransac_core.geometry.planes import fit_plane_svd
-from moransac_core.jit import NO_JIT_ENV
-from moransac_core.merge import (
+from moransac_core.geometry.ransac import INVALID_PLANE
+from moransac_core.inference.merge import (
     MergeConfig,
     MergeResult,
     merge_clusters,
     merge_clusters_naive,
 )
-from moransac_core.ransac import INVALID_PLANE
+from moransac_core.jit import NO_JIT_ENV
 
 
 def patch(rng: np.random.Generator, origin: tuple[float, float, float],

@@ -7,10 +7,10 @@ from collections.abc import Iterator
 
 import pytest
 
-from moransac_core import precision as precision_module
 from moransac_core.errors import ConfigError
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
-from moransac_core.precision import (
+from moransac_core.inference import precision as precision_module
+from moransac_core.inference.precision import (
     BF16_MIN_SPEEDUP,
     PrecisionChoice,
     forget_resolved,
@@ -101,11 +101,12 @@ def test_auto_is_resolved_and_logged_once(caplog: pytest.LogCaptureFixture) -> N
         calls.append(1)
         return False, 'no bf16 here'
 
-    with caplog.at_level(logging.INFO, logger='moransac_core.precision'):
+    with caplog.at_level(logging.INFO, logger='moransac_core.inference.precision'):
         first = resolve_precision('auto', 'cpu', capability=capability)
         second = resolve_precision('auto', 'cpu', capability=capability)
     assert first == second and calls == [1]
-    lines = [r.getMessage() for r in caplog.records if r.name == 'moransac_core.precision']
+    name = 'moransac_core.inference.precision'
+    lines = [r.getMessage() for r in caplog.records if r.name == name]
     assert lines == ['precision auto -> fp32 on cpu: no bf16 here']
 
 

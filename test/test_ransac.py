@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from moransac_core.ransac import (
+from moransac_core.geometry.ransac import (
     INVALID_PLANE,
     fit_planes_batched,
     fit_planes_batched_naive,

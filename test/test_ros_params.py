@@ -6,7 +6,7 @@ import pytest
 
 from moransac_core.errors import ConfigError
 from moransac_core.inference.frame import PipelineConfig
-from moransac_core.merge import MergeConfig
+from moransac_core.inference.merge import MergeConfig
 from moransac_ros.params import (
     ParamSpec,
     attribute_docs,

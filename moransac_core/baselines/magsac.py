@@ -29,7 +29,7 @@ import numpy as np
 from moransac_core.baselines.config import MagsacConfig
 from moransac_core.baselines.iterative import IterativePlaneSegmenter
 from moransac_core.baselines.search import Candidate, hypothesis_search, scoring_subset
-from moransac_core.ransac import (
+from moransac_core.geometry.ransac import (
     INVALID_PLANE,
     fit_planes_batched,
     is_valid_plane,

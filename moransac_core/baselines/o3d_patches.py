@@ -30,8 +30,8 @@ from moransac_core.baselines.iterative import empty_segmentation
 from moransac_core.baselines.open3d_ransac import import_open3d
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
+from moransac_core.geometry.ransac import plane_residuals
 from moransac_core.inference.segmenter import Segmentation
-from moransac_core.ransac import plane_residuals
 
 _MIN_POINTS_FOR_OPEN3D = 10
 """Open3D's patch detector needs a few neighbourhoods to work with."""

@@ -23,8 +23,8 @@ from moransac_core.baselines.search import scoring_subset
 from moransac_core.errors import MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import orient_towards_origin
+from moransac_core.geometry.ransac import plane_residuals
 from moransac_core.inference.segmenter import Segmentation
-from moransac_core.ransac import plane_residuals
 
 
 def import_open3d() -> ModuleType:

@@ -26,8 +26,8 @@ from moransac_core.baselines.config import OpsConfig
 from moransac_core.baselines.iterative import empty_segmentation, iterative_segment
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
+from moransac_core.geometry.ransac import INVALID_PLANE, plane_residuals, required_iterations
 from moransac_core.inference.segmenter import Segmentation, relabel_compact
-from moransac_core.ransac import INVALID_PLANE, plane_residuals, required_iterations
 
 _BATCH = 64
 """One-point hypotheses scored together."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from moransac_core.baselines.config import SearchConfig
-from moransac_core.ransac import (
+from moransac_core.geometry.ransac import (
     plane_from_three_points,
     plane_residuals,
     required_iterations,

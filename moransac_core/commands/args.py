@@ -85,7 +85,7 @@ def add_pipeline_options(parser: argparse.ArgumentParser) -> None:
     """The frame pipeline's and the segmenters' options, shared by the frame commands."""
     from moransac_core.geometry.cloud import NORMAL_METHODS
     from moransac_core.inference.config import RUNTIMES, MORansacConfig
-    from moransac_core.precision import PRECISIONS
+    from moransac_core.inference.precision import PRECISIONS
 
     defaults = PipelineConfig()
     parser.add_argument('--num-points', type=positive_int, default=defaults.num_points,

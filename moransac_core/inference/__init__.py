@@ -7,7 +7,7 @@ MO-RANSAC inference: the pipeline that runs split, DPC, per-cluster RANSAC and m
   :class:`~moransac_core.inference.segmenter.PlaneSegmenter` of the three variants) and its stages,
   each usable on its own.
 
-The merge itself (Algorithm 2) is :mod:`moransac_core.merge`; the network is
+The merge itself (Algorithm 2) is :mod:`moransac_core.inference.merge`; the network is
 :mod:`moransac_core.model`.
 """
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from moransac_core.boundaries import BoundaryConfig
 from moransac_core.config_checks import fail, is_int, is_number
-from moransac_core.merge import MergeConfig
-from moransac_core.precision import PRECISIONS
+from moransac_core.inference.boundaries import BoundaryConfig
+from moransac_core.inference.merge import MergeConfig
+from moransac_core.inference.precision import PRECISIONS
 
 METHOD_VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
                    'fps-postprocess': 'fps-postprocess'}
@@ -80,10 +80,10 @@ class MORansacConfig:
     ransac_iterations : Three-point hypotheses per cluster.
     ransac_max_points : Hypotheses are scored on at most this many random points of a
         cluster; the inliers are then all its points near the plane found.
-    merge : β, γ, δ and U of Algorithm 2 (:class:`~moransac_core.merge.MergeConfig`).
+    merge : β, γ, δ and U of Algorithm 2 (:class:`~moransac_core.inference.merge.MergeConfig`).
     boundary : The boundary tests that may veto a merge: free space on the frame's depth
         between the groups, and (opt-in) a colour difference between small groups
-        (:class:`~moransac_core.boundaries.BoundaryConfig`).
+        (:class:`~moransac_core.inference.boundaries.BoundaryConfig`).
     min_cluster_points : Merged clusters with fewer points are dropped (label 0).
     reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take
         the cluster of their nearest kept neighbour within ``reassign_radius_m`` whose
@@ -96,7 +96,7 @@ class MORansacConfig:
     runtime : What runs the forward pass, one of :data:`RUNTIMES` (``auto``: ONNX Runtime
         for fp32 on the CPU where it is installed, else torch).
     precision : The network's compute precision, one of ``auto``, ``fp32``, ``bf16``
-        (:data:`~moransac_core.precision.PRECISIONS`); ``auto``: bf16 only where the
+        (:data:`~moransac_core.inference.precision.PRECISIONS`); ``auto``: bf16 only where the
         CPU has native bf16 (AMX or AVX512_BF16) and a measurement at load time finds it
         faster, fp32 otherwise (votes come back float32 either way).
     bf16 : Deprecated, use ``precision``: True is ``bf16``, False ``fp32``, None (the

@@ -7,8 +7,8 @@ from pathlib import Path
 from moransac_core.baselines.registry import BASELINE_METHODS, make_baseline
 from moransac_core.errors import ConfigError
 from moransac_core.inference.config import METHOD_VARIANTS
+from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.segmenter import PlaneSegmenter
-from moransac_core.merge import MergeConfig
 
 __all__ = ['DEMO_METHOD_PREFERENCE', 'LEARNED_METHODS', 'METHODS', 'make_segmenter']
 
@@ -33,7 +33,7 @@ def make_segmenter(
     Raises ConfigError for an unknown name and MethodUnavailableError for a method that is
     known but cannot run here (``mo-ransac`` and ``mo-ransac-depth`` without their weights
     file in ``moransac_core/weights/``). For the learned methods, ``weights`` replaces the
-    shipped DPC checkpoint, ``precision`` (:data:`~moransac_core.precision.PRECISIONS`),
+    shipped DPC checkpoint, ``precision`` (:data:`~moransac_core.inference.precision.PRECISIONS`),
     ``runtime`` (:data:`~moransac_core.inference.config.RUNTIMES`) and ``device``
     (:data:`~moransac_core.inference.config.DEVICES`) set their network's, ``merge`` the
     graph merge's thresholds (None: the defaults); the baselines ignore them.

@@ -12,14 +12,15 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     ``network_scope='cloud'`` the votes come from one pass over the whole cloud.
 ``ransac``
     One plane per sub-plane cluster by RANSAC on its original points, all clusters in one
-    batch (:func:`~moransac_core.ransac.ransac_planes_batched`).
+    batch (:func:`~moransac_core.geometry.ransac.ransac_planes_batched`).
 ``merge``
     Each cluster's inliers are first cut where a seam of the frame's depth image crosses
-    them (:func:`~moransac_core.boundaries.split_at_seams`: a sub-plane cluster over two
+    them (:func:`~moransac_core.inference.boundaries.split_at_seams`: a sub-plane cluster over two
     touching boxes of one height). Then Algorithm 2 on the pieces, within each part, then
-    across parts (:func:`~moransac_core.merge.merge_clusters` with ``cluster_part``); a merge
-    its two tests allow is still vetoed where the boundary evidence separates the groups
-    (:mod:`moransac_core.boundaries`, ``MORansacConfig.boundary``: free space along their
+    across parts (:func:`~moransac_core.inference.merge.merge_clusters` with
+    ``cluster_part``); a merge its two tests allow is still vetoed where the boundary
+    evidence separates the groups
+    (:mod:`moransac_core.inference.boundaries`, ``MORansacConfig.boundary``: free space along their
     boundary, a step, adjacency for groups that are no support surface, a faint seam with a
     colour edge).
 ``finish``
@@ -50,20 +51,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import cKDTree
 
-from moransac_core.boundaries import BoundaryEvidence, DepthSeams, split_at_seams
 from moransac_core.errors import ConfigError, MethodUnavailableError
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_planes_by_label
+from moransac_core.geometry.ransac import is_valid_plane, ransac_planes_batched
+from moransac_core.inference.boundaries import BoundaryEvidence, DepthSeams, split_at_seams
 from moransac_core.inference.config import MORansacConfig
-from moransac_core.inference.segmenter import Segmentation
-from moransac_core.merge import merge_clusters
-from moransac_core.precision import (
+from moransac_core.inference.merge import merge_clusters
+from moransac_core.inference.precision import (
     PrecisionChoice,
     autocast,
     measure_forward,
     resolve_precision,
 )
-from moransac_core.ransac import is_valid_plane, ransac_planes_batched
+from moransac_core.inference.segmenter import Segmentation
 
 if TYPE_CHECKING:
     from moransac_core.inference.onnx_network import OnnxNetwork
@@ -188,7 +189,7 @@ class _Network:
     def _measure(self, points: int = _MEASURE_POINTS, repeats: int = 3) -> tuple[float, float]:
         """
         Median seconds of one fp32 and one bf16 pass over a synthetic part of ``points``
-        points (``auto``'s check; :func:`~moransac_core.precision.measure_forward`).
+        points (``auto``'s check; :func:`~moransac_core.inference.precision.measure_forward`).
         """
         import torch
 

@@ -33,8 +33,8 @@ from moransac_core.config_checks import fail as _fail
 from moransac_core.config_checks import is_int as _is_int
 from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
+from moransac_core.inference.precision import PRECISIONS
 from moransac_core.model.config import DPCConfig
-from moransac_core.precision import PRECISIONS
 
 TRAIN_SEED_MIN = 1000
 """Smallest synthetic series seed a training source may use."""
@@ -426,7 +426,7 @@ class TrainConfig:
         run takes ``ceil(epochs * epoch_size / (batch_size * world_size))`` steps.
     seed : Seeds the weights' initialisation and every per-sample generator.
     precision : Compute precision of the network's forward pass, one of ``auto``,
-        ``fp32``, ``bf16`` (:data:`~moransac_core.precision.PRECISIONS`); ``auto``: bf16
+        ``fp32``, ``bf16`` (:data:`~moransac_core.inference.precision.PRECISIONS`); ``auto``: bf16
         autocast only where the CPU has native bf16 and a short measurement at the start
         finds it faster (a GPU with bf16 always), fp32 otherwise.
     autocast_bf16 : Deprecated, use ``precision``: True is ``bf16``, False ``fp32``, null

@@ -9,7 +9,7 @@ Per cloud, in network units (1 unit = ``coord_unit_m`` metres, 0.1 m by default)
 3. Eq. 1: point i joins ``C_l``, ``l = argmin_k ||p_i - p^k||_2``
    (:func:`~moransac_core.model.network.assign_clusters`, on detached votes).
 4. RANSAC on the *original* points of each cluster, in metres
-   (:func:`~moransac_core.ransac.ransac_planes_batched`, all clusters of a cloud at once)
+   (:func:`~moransac_core.geometry.ransac.ransac_planes_batched`, all clusters of a cloud at once)
    splits ``C_k`` into inliers ``I_k`` (closer than ``ransac_threshold_m`` to the cluster's
    plane) and outliers ``O_k``. Steps 3 and 4 run without gradient: they only make labels.
 5. The loss, with the L1 norm the paper names for it::
@@ -45,7 +45,7 @@ leading points of each are real, and only those are seeds, clustered or scored.
 
 :func:`contrastive_loss` has a loop twin :func:`contrastive_loss_naive` (per cloud, per
 cluster, with :func:`~moransac_core.model.network.assign_clusters_naive` and
-:func:`~moransac_core.ransac.ransac_planes_batched_naive`); the tests hold them equal.
+:func:`~moransac_core.geometry.ransac.ransac_planes_batched_naive`); the tests hold them equal.
 
 Other label sources (``LossConfig.label_source``, :func:`pseudo_labels`). Step 4 can take its
 inliers from a segment label per point instead of RANSAC: the plane segments of the
@@ -68,13 +68,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from moransac_core.model.network import assign_clusters, assign_clusters_naive
-from moransac_core.model.ops import farthest_point_sample
-from moransac_core.ransac import (
+from moransac_core.geometry.ransac import (
     INVALID_PLANE,
     ransac_planes_batched,
     ransac_planes_batched_naive,
 )
+from moransac_core.model.network import assign_clusters, assign_clusters_naive
+from moransac_core.model.ops import farthest_point_sample
 from moransac_core.training.config import LossConfig
 
 
@@ -181,7 +181,7 @@ def ransac_pseudo_labels(xyz: np.ndarray, votes: np.ndarray, seeds: np.ndarray,
 
     ``xyz`` and ``votes`` are (n, 3) network units (valid points only; numpy or detached
     torch), ``seeds`` (K,) indices. RANSAC runs on ``xyz * coord_unit_m`` (metres), all
-    clusters in one :func:`~moransac_core.ransac.ransac_planes_batched` call.
+    clusters in one :func:`~moransac_core.geometry.ransac.ransac_planes_batched` call.
     """
     labels, seed_index = assign_clusters(xyz, votes, len(seeds), seeds=np.asarray(seeds))
     points_m = np.asarray(xyz, np.float64) * coord_unit_m

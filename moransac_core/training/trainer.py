@@ -46,10 +46,15 @@ import torch
 from torch import nn
 
 from moransac_core.errors import ConfigError
+from moransac_core.inference.precision import (
+    PrecisionChoice,
+    autocast,
+    measure_forward,
+    resolve_precision,
+)
 from moransac_core.model.checkpoint import load_checkpoint, save_checkpoint
 from moransac_core.model.errors import CheckpointError
 from moransac_core.model.network import DPCNet
-from moransac_core.precision import PrecisionChoice, autocast, measure_forward, resolve_precision
 from moransac_core.training.config import OptimConfig, TrainConfig, save_train_config
 from moransac_core.training.data import (
     Batch,
@@ -194,8 +199,8 @@ def training_precision(config: TrainConfig, device: torch.device,
     Given ``model`` and ``make_batch``, ``auto`` on a CPU with native bf16 times a forward
     pass over one batch in both precisions (eval mode, no gradients; the mode is restored)
     and keeps bf16 only when it is faster
-    (:func:`~moransac_core.precision.resolve_precision`); without them the CPU's capability
-    decides alone. Resolved once per process.
+    (:func:`~moransac_core.inference.precision.resolve_precision`); without them the CPU's
+    capability decides alone. Resolved once per process.
     """
     measure = None
     if model is not None and make_batch is not None:

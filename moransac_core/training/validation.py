@@ -44,10 +44,10 @@ import numpy as np
 import torch
 
 from moransac_core.geometry.cloud import labels_to_image, valid_points
+from moransac_core.inference.precision import autocast, resolve_precision
 from moransac_core.io.frames import Frame
 from moransac_core.metrics import evaluate_labels
 from moransac_core.model.network import DPCNet, assign_clusters
-from moransac_core.precision import autocast, resolve_precision
 from moransac_core.training.config import TrainConfig
 from moransac_core.training.data import (
     Sample,
@@ -220,7 +220,7 @@ def validate(model: DPCNet, frames: list[ValidationFrame], config: TrainConfig,
     Score ``model`` on the validation frames; returns the means of :data:`METRICS`.
 
     The forward passes run under bfloat16 autocast if ``bf16`` (None: as
-    ``config.precision`` resolves on ``device``, :func:`~moransac_core.precision
+    ``config.precision`` resolves on ``device``, :func:`~moransac_core.inference.precision
     .resolve_precision`). The model is put in eval mode (BatchNorm running statistics) and
     back in its previous mode afterwards.
     """

@@ -59,7 +59,7 @@ Boundary evidence
 -----------------
 ``veto(clusters_a, clusters_b)``, when given, is asked about every pair that passes both
 tests, with the input cluster ids of the two groups; True forbids that merge (until either
-group changes). MO-RANSAC passes :meth:`~moransac_core.boundaries.BoundaryEvidence
+group changes). MO-RANSAC passes :meth:`~moransac_core.inference.boundaries.BoundaryEvidence
 .separated`: free space or a seam along the groups' boundary on the depth image, a step, no
 adjacency between two small groups, a faint seam with a colour edge (and, opt-in, the median
 colours of small groups). Both twins call it at the same point, so they still give one partition.
@@ -592,8 +592,8 @@ def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
     veto : callable, optional
         ``veto(clusters_a, clusters_b)`` with the input cluster ids of two groups that pass
         both tests: True forbids their merge (boundary evidence,
-        :meth:`~moransac_core.boundaries.BoundaryEvidence.separated`). It must depend only
-        on the two sets of input clusters.
+        :meth:`~moransac_core.inference.boundaries.BoundaryEvidence.separated`). It must depend
+        only on the two sets of input clusters.
 
     Returns
     -------

@@ -15,8 +15,8 @@ several times slower than plain float32 (4-5x measured on a 2-core AVX2-only AMD
    caller's network a few times in each precision; ``bf16`` is kept only when it is faster
    than float32 by a clear margin (:data:`BF16_MIN_SPEEDUP`).
 
-The choice is logged once (logger ``moransac_core.precision``, INFO). ``fp32`` and ``bf16``
-are taken as given. On a CUDA device ``auto`` is ``bf16`` when the GPU supports it (Ampere
+The choice is logged once (logger ``moransac_core.inference.precision``, INFO). ``fp32`` and
+``bf16`` are taken as given. On a CUDA device ``auto`` is ``bf16`` when the GPU supports it (Ampere
 and later).
 """
 

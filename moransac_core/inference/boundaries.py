@@ -78,8 +78,8 @@ from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.geometry.cloud import valid_depth_mask
 from moransac_core.geometry.noise import DepthNoise
 from moransac_core.geometry.planes import fit_planes_by_label
+from moransac_core.geometry.ransac import is_valid_plane
 from moransac_core.jit import kernel
-from moransac_core.ransac import is_valid_plane
 
 __all__ = ['BoundaryConfig', 'BoundaryEvidence', 'DepthSeams', 'SeamSplit', 'cluster_noise',
            'rgb_to_lab', 'split_at_seams']
