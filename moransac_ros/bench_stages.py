@@ -11,7 +11,8 @@ segmenter's stages, ``labels``), ``to_cloud`` (the labelled ``PointCloud2``) and
 (the planes' ``MarkerArray``, with the cluster summary it draws). ``node`` is their sum,
 the node's time per frame without the middleware. The 640x480 rows use the bundled lab
 frames, the others synthetic frames rendered at that size (``--limit`` of them, default 5;
-:func:`moransac_core.benchmarks.resolution_frames`). Medians in milliseconds; one untimed
+:func:`moransac_core.evaluation.benchmarks.resolution_frames`). Medians in milliseconds; one
+untimed
 frame first per method and resolution.
 """
 
@@ -28,7 +29,7 @@ import numpy as np
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from moransac_core.benchmarks import markdown, resolution_frames
+from moransac_core.evaluation.benchmarks import markdown, resolution_frames
 from moransac_core.geometry.clusters import summarize_clusters
 from moransac_core.inference.frame import PipelineConfig, segment_frame
 from moransac_core.inference.methods import make_segmenter

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 
-from moransac_core.evaluation import evaluate_methods, markdown_table
+from moransac_core.evaluation.report import evaluate_methods, markdown_table
 from moransac_core.inference import MORansacConfig, MORansacSegmenter
 from moransac_core.inference.boundaries import BoundaryConfig
 from moransac_core.synthetic import generate_frame

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 from helpers import analytic_frame
 
-from moransac_core import benchmarks
 from moransac_core.cli import main
+from moransac_core.evaluation import benchmarks
+from moransac_core.evaluation.quality import cluster_quality
 from moransac_core.inference import STAGES, MORansacConfig, MORansacSegmenter
 from moransac_core.inference.frame import FrameResult, PipelineConfig
 from moransac_core.io.frames import save_frame
-from moransac_core.quality import cluster_quality
 
 # Exact planes of the analytic frame's labels 1..3 (z = 0.8, 0.7, 0.65; normals face the camera).
 PLANES = np.array([[0, 0, -1, 0.8], [0, 0, -1, 0.7], [0, 0, -1, 0.65]], float)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import analytic_frame
 
-from moransac_core.evaluation import (
+from moransac_core.evaluation.report import (
     OBJECT_METRIC,
     evaluate_methods,
     include_report,

@@ -16,7 +16,7 @@ from scipy.stats import entropy
 from sklearn.metrics import mutual_info_score, rand_score
 
 from moransac_core.errors import ConfigError
-from moransac_core.metrics import (
+from moransac_core.evaluation.metrics import (
     MetricsConfig,
     contingency_table,
     evaluate_labels,

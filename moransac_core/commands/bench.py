@@ -82,7 +82,7 @@ def _check_methods(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print a markdown table of ``args.what``, optionally JSON; exit 1 on frame errors."""
-    from moransac_core import benchmarks
+    from moransac_core.evaluation import benchmarks
     from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
 
     _check_methods(args)

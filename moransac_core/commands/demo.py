@@ -37,10 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Overlays and ``summary.md`` of the lab frames in ``args.out``; exit 1 on frame errors."""
+    from moransac_core.evaluation.quality import cluster_quality
     from moransac_core.inference.frame import segment_frame
     from moransac_core.inference.methods import DEMO_METHOD_PREFERENCE
     from moransac_core.io.datasets import DEMO_FRAMES, iter_frames
-    from moransac_core.quality import cluster_quality
     from moransac_core.visualize import overlay, save_png, side_by_side
 
     frames_dir = args.frames or DEMO_FRAMES

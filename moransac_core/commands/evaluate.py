@@ -66,7 +66,7 @@ def _frame_source(args: argparse.Namespace
 def run(args: argparse.Namespace) -> int:
     """A markdown table per voxel size; JSON with per-frame numbers; exit 1 on frame errors."""
     from moransac_core.errors import ConfigError, MethodUnavailableError
-    from moransac_core.evaluation import (
+    from moransac_core.evaluation.report import (
         evaluate_methods,
         include_report,
         markdown_table,

@@ -10,7 +10,8 @@ and scored after every ``validation.every_steps`` steps:
 * ``val_voi``, ``val_ri``, ``val_sc``: the raw DPC clustering (eq. 1 with K =
   ``validation.k`` FPS seeds, no per-cluster RANSAC, no merge: the full MO-RANSAC inference
   lives in :mod:`moransac_core.inference`), mapped to the image through each pixel's nearest
-  sampled point and scored by :func:`~moransac_core.metrics.evaluate_labels` (0.5 cm voxels).
+  sampled point and scored by :func:`~moransac_core.evaluation.metrics.evaluate_labels` (0.5 cm
+  voxels).
   Raw clusters over-segment, so these numbers sit well below the pipeline's; they are for
   comparing checkpoints;
 * ``val_purity``: the share of labelled pixels whose raw cluster's most common plane label
@@ -43,10 +44,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from moransac_core.evaluation.metrics import evaluate_labels
 from moransac_core.geometry.cloud import labels_to_image, valid_points
 from moransac_core.inference.precision import autocast, resolve_precision
 from moransac_core.io.frames import Frame
-from moransac_core.metrics import evaluate_labels
 from moransac_core.model.network import DPCNet, assign_clusters
 from moransac_core.training.config import TrainConfig
 from moransac_core.training.data import (

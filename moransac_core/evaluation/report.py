@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 
 from moransac_core.errors import FrameError
+from moransac_core.evaluation.metrics import evaluate_labels
 from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
-from moransac_core.metrics import evaluate_labels
 
 METRICS = ('voi', 'ri', 'sc')
 OBJECT_METRIC = 'object_purity_err'
-"""Per-frame key of :func:`~moransac_core.metrics.object_purity_error`, present only for
+"""Per-frame key of :func:`~moransac_core.evaluation.metrics.object_purity_error`, present only for
 frames that carry object ids (and absent from reports written before it existed)."""
 OBJECT_METRIC_NOTE = (
     "obj purity err: share of clustered voxels whose cluster's majority object is another one "

@@ -13,10 +13,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from moransac_core.evaluation.quality import cluster_quality
 from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
-from moransac_core.quality import cluster_quality
 
 PIPELINE_STAGES = ('cloud', 'segment', 'labels')
 """Stages of :func:`~moransac_core.inference.frame.segment_frame`: sampling with normals, the
