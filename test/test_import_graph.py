@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ('moransac_core', 'moransac_ros')
 COMMAND_LINE = ('moransac_core.cli', 'moransac_core.commands')
@@ -103,3 +105,19 @@ def test_the_segmenter_node_loads_no_grasping_or_robot_module() -> None:
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, cwd=ROOT).stdout.strip().splitlines()
     assert out[-1] == '[]'
+
+
+@pytest.mark.parametrize('tool', ['bench', 'bench_stages', 'demo', 'soak', 'trigger'])
+def test_each_ros_tool_keeps_its_first_command_line(tool: str) -> None:
+    result = subprocess.run([sys.executable, '-m', f'moransac_ros.{tool}', '--help'],
+                            capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f'usage: python -m moransac_ros.{tool}')
+
+
+def test_the_nodes_import_no_ros_tool() -> None:
+    nodes = ('segmenter', 'grasp_planner', 'replay', 'calibrate_capture')
+    arrows = [(module, target) for module, targets in _graph().items()
+              if module in {f'moransac_ros.{node}' for node in nodes}
+              for target in targets if _inside(target, ('moransac_ros.tools',))]
+    assert arrows == []

@@ -33,7 +33,6 @@ from moransac_core.geometry.transforms import quaternion_to_matrix, rotvec_to_ma
 from moransac_core.robot import RobotError, RobotSetup, plan_pick
 from moransac_core.robot.frames import FramesConfig, FrameTransform, waypoint_transforms
 from moransac_ros.grasp_planner import GraspPlannerNode, grasp_planner_specs
-from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.markers import WAYPOINT_LIFETIME_S, waypoint_markers
 from moransac_ros.tf_frames import (
     pose_from_matrix,
@@ -43,6 +42,7 @@ from moransac_ros.tf_frames import (
     transform_from_msg,
     transform_msg,
 )
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 # The box of test_ros_grasp_services: its top at camera (0, 0, 0.40), at base (0.40, 0.075,
 # 0.05) from the default observe pose and hand-eye.

@@ -15,8 +15,8 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from moransac_ros.conversions import labelled_cloud
-from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.qos import output_qos
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 LIVE_SIM = {'robot.backend': 'sim', 'dry_run': False, 'clear.max_picks': 2,
             'clear.fresh_cloud_timeout_s': 5.0, 'clear.capture_latency_s': 0.3}

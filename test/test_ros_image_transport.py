@@ -25,7 +25,6 @@ from moransac_ros.conversions import (
     pointcloud2_to_array,
     stamp_to_ns,
 )
-from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.image_transport import (
     decode_compressed,
     decode_compressed_depth,
@@ -33,6 +32,7 @@ from moransac_ros.image_transport import (
     encode_compressed_depth,
     transport_topic,
 )
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 RNG = np.random.default_rng(11)
 TOPICS = RgbdTopics()

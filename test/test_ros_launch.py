@@ -283,7 +283,7 @@ def test_launch_replays_a_bag_into_mo_ransac_once_it_is_ready(tmp_path: Path) ->
     from std_srvs.srv import Trigger
 
     from moransac_ros.conversions import stamp_to_ns
-    from moransac_ros.harness import Probe
+    from moransac_ros.tools.harness import Probe
 
     stamps = _bag(tmp_path)
     domain = _domain_id()
@@ -321,7 +321,7 @@ def test_namespaced_launch_with_a_camera_prefix(tmp_path: Path) -> None:
     from sensor_msgs.msg import PointCloud2
 
     from moransac_ros.conversions import stamp_to_ns
-    from moransac_ros.harness import Probe
+    from moransac_ros.tools.harness import Probe
 
     camera = RgbdTopics('/cam/d435/color/image_raw',
                         '/cam/d435/aligned_depth_to_color/image_raw',

@@ -17,9 +17,9 @@ from sensor_msgs.msg import Image, PointCloud2
 
 from moransac_core.io.bag import RgbdTopics, write_rgbd_bag
 from moransac_ros.conversions import image_to_numpy, pointcloud2_to_array, stamp_to_ns
-from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.replay import publish_name
 from moransac_ros.segmenter import CLUSTERS_TOPIC, LABELS_TOPIC, PLANES_TOPIC
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 ROOT = Path(__file__).resolve().parents[1]
 DISCOVERY_S = 3.5

@@ -32,7 +32,7 @@ from moransac_core.io.bag import (
 )
 from moransac_core.visualize import label_colors
 from moransac_ros.conversions import image_to_numpy, pointcloud2_to_array, stamp_to_ns
-from moransac_ros.harness import NodeProcess, Probe
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 TOPICS = RgbdTopics()
 START_NS = 1_700_000_000_000_000_000

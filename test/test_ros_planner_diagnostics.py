@@ -16,8 +16,8 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from moransac_ros.grasp_planner import PlannerHealth, planner_diagnostics
-from moransac_ros.harness import NodeProcess, Probe
 from moransac_ros.qos import latched_qos
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 NAME = 'moransac: grasp_planner'
 _DOMAINS = itertools.count()

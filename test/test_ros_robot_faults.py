@@ -25,7 +25,7 @@ from std_msgs.msg import String
 from test_ros_grasp_services import Cell
 
 from moransac_core.testing.ur_emulator.process import EmulatorProcess
-from moransac_ros.harness import NodeProcess, Probe
+from moransac_ros.tools.harness import NodeProcess, Probe
 
 OBSERVE = [0.4, 0.0, 0.35, math.pi, 0.0, 0.0]  # config/robot.yaml, the emulator's start pose
 PARAMS = {

@@ -1,5 +1,5 @@
 """
-The long ROS tools' progress lines (:class:`moransac_ros.harness.Progress`), the soak's
+The long ROS tools' progress lines (:class:`moransac_ros.tools.harness.Progress`), the soak's
 per-window line, and one small run of ``python -m moransac_ros.demo`` over real DDS: it prints
 dated progress on stderr and makes its final dry-run ``~/pick`` on the first frame that has a
 suction target, not on the last frame.
@@ -18,9 +18,9 @@ import pytest
 from helpers import analytic_frame
 
 from moransac_core.io.frames import Frame, save_frame
-from moransac_ros import demo
-from moransac_ros.harness import Progress
-from moransac_ros.soak import window_line
+from moransac_ros.tools import demo
+from moransac_ros.tools.harness import Progress
+from moransac_ros.tools.soak import window_line
 
 LINE = re.compile(r'^\[ *\d+\.\d s\] \S')
 
@@ -106,7 +106,7 @@ def test_demo_prints_progress_and_picks_the_first_frame_with_a_target(
 def test_the_node_stage_bench_times_every_step_of_the_worker() -> None:
     from moransac_core.inference import MORansacConfig, MORansacSegmenter
     from moransac_core.inference.frame import PipelineConfig
-    from moransac_ros.bench_stages import node_stage_times
+    from moransac_ros.tools.bench_stages import node_stage_times
 
     segmenter = MORansacSegmenter(MORansacConfig(variant='fps-postprocess', seeds_per_part=8))
     times = node_stage_times([analytic_frame()], segmenter, PipelineConfig(num_points=1024),

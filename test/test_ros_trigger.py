@@ -23,7 +23,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from moransac_ros.trigger import TriggerError, service_name
+from moransac_ros.tools.trigger import TriggerError, service_name
 
 ROOT = Path(__file__).resolve().parents[1]
 _DOMAINS = itertools.count()

@@ -1,0 +1,13 @@
+"""
+The ROS tools beside the nodes: the demo, the DDS benchmarks, the soak, the Trigger client,
+and the harness they (and the tests) drive nodes with. Each keeps its first command,
+``python -m moransac_ros.<tool>`` (a stub of that name runs it); nothing in the nodes imports
+them.
+
+* :mod:`~moransac_ros.tools.demo`: the lab frames as a bag, replayed through the nodes.
+* :mod:`~moransac_ros.tools.bench`: latency and drops of the segmenter over DDS.
+* :mod:`~moransac_ros.tools.bench_stages`: the segmenter callback's stages, in process.
+* :mod:`~moransac_ros.tools.soak`: a long replay at camera rate, memory and latency by window.
+* :mod:`~moransac_ros.tools.trigger`: call a ``std_srvs/Trigger`` service (no ros2cli needed).
+* :mod:`~moransac_ros.tools.harness`: node processes, a probe node, progress lines.
+"""
