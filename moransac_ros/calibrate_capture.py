@@ -62,7 +62,7 @@ from moransac_core.calibration.capture import (
     capture_views,
     check_capture_plan,
 )
-from moransac_core.calibration.charuco import ARUCO_DICTIONARIES, BoardSpec
+from moransac_core.calibration.charuco import BoardSpec
 from moransac_core.calibration.views import VIEWS_FILE, Intrinsics, load_views
 from moransac_core.config_checks import is_number
 from moransac_core.errors import ConfigError, MoransacError
@@ -112,11 +112,7 @@ def calibrate_capture_specs(robot: RobotSetup | None = None) -> list[ParamSpec]:
         ``hand_eye.*`` parameters (the robot YAML's); None: :class:`RobotSetup`'s.
 
     """
-    board_ranges = {'squares_x': (2, 100), 'squares_y': (2, 100), 'square_m': (0.0, 1.0),
-                    'marker_m': (0.0, 1.0)}
-    board = [replace(s, choices=tuple(ARUCO_DICTIONARIES)) if s.name == 'board.dictionary'
-             else s for s in specs_from_dataclass('board', BoardSpec, board_ranges,
-                                                  read_only=True)]
+    board = specs_from_dataclass('board', BoardSpec, read_only=True)
     return [
         ParamSpec('out', '', 'Views folder to write (views.yaml, intrinsics.json, '
                   'view_000.png, ...).', read_only=True),

@@ -64,7 +64,7 @@ import json
 import sys
 import threading
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -78,7 +78,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from moransac_core.errors import MoransacError
-from moransac_core.grasp import STRATEGIES, GraspConfig, GraspSelection, select_grasp
+from moransac_core.grasp import GraspConfig, GraspSelection, select_grasp
 from moransac_core.robot import (
     HandEye,
     MotionStoppedError,
@@ -94,9 +94,7 @@ from moransac_core.robot import (
     make_robot,
 )
 from moransac_core.robot.clearing import Attempt, ClearConfig, TableClearer
-from moransac_core.robot.config import BACKENDS, CELL_CHECKS
 from moransac_core.robot.frames import (
-    TF_HZ_RANGE,
     FramesConfig,
     camera_transform,
     grasp_in_base,
@@ -104,7 +102,6 @@ from moransac_core.robot.frames import (
     tcp_transform,
     waypoint_transforms,
 )
-from moransac_core.robot.interface import CONTACT_MODES
 from moransac_ros.conversions import ConversionError, pointcloud2_to_array
 from moransac_ros.markers import grasp_marker, pose_msg, waypoint_markers
 from moransac_ros.params import (
@@ -141,14 +138,6 @@ DIAGNOSTICS_TOPIC = '/diagnostics'  # absolute, as diagnostic aggregators expect
 DIAGNOSTICS_PERIOD_S = 1.0
 LOG_PERIOD_S = 5.0
 RELEASE_RETRY_S = 2.0
-TARGET_RANGES = {'min_cluster_points': (3, 10_000_000), 'max_tilt_deg': (0.0, 90.0),
-                 'min_height_m': (0.0, 10.0), 'cup_radius_m': (0.001, 0.5),
-                 'max_candidates_per_cluster': (1, 1000)}
-"""What ``ros2 param describe`` shows; GraspConfig validates every field."""
-_CHOICES = {'target.strategy': STRATEGIES, 'robot.backend': BACKENDS,
-            'robot.suction_output': ('standard', 'tool'),
-            'robot.vacuum_input': ('digital', 'analog'), 'pick.contact': CONTACT_MODES,
-            'robot.cell_check': CELL_CHECKS}
 
 
 def grasp_planner_specs() -> list[ParamSpec]:
@@ -159,16 +148,15 @@ def grasp_planner_specs() -> list[ParamSpec]:
         ParamSpec('dry_run', RobotConfig().dry_run, 'Plan and check every pick but send '
                   'nothing that moves the arm or switches an output. Set false, on purpose, '
                   'to move a real robot.', read_only=True),
-        *specs_from_dataclass('target', GraspConfig, TARGET_RANGES, read_only=True),
+        *specs_from_dataclass('target', GraspConfig, read_only=True),
         *specs_from_dataclass('robot', RobotConfig, fields=driver, read_only=True),
         *specs_from_dataclass('safety', SafetyConfig, read_only=True),
         *specs_from_dataclass('pick', PickConfig, read_only=True),
         *specs_from_dataclass('hand_eye', HandEye, read_only=True),
         *specs_from_dataclass('clear', ClearConfig, read_only=True),
-        *specs_from_dataclass('frames', FramesConfig, {'tf_publish_hz': TF_HZ_RANGE},
-                              read_only=True),
+        *specs_from_dataclass('frames', FramesConfig, read_only=True),
     ]
-    return [replace(s, choices=_CHOICES[s.name]) if s.name in _CHOICES else s for s in specs]
+    return specs
 
 
 def setup_from_params(values: dict) -> RobotSetup:

@@ -4,9 +4,10 @@ ROS parameters declared from the core config dataclasses.
 A :class:`ParamSpec` is one parameter: its dotted name, default, description and range.
 :func:`specs_from_dataclass` derives a group (``pipeline.num_points``, ...) from a frozen
 dataclass: defaults from its fields, descriptions from its ``Attributes`` docstring section,
-so neither is written twice. The dataclass stays the authority on validity: ranges here are
-what ``ros2 param describe`` shows; :func:`dataclass_from_params` builds the dataclass and
-its ``__post_init__`` rejects what is out of range.
+and ranges and choices from its fields' :class:`~moransac_core.config_checks.Limits`, so
+none is written twice. The dataclass stays the authority on validity: what ``ros2 param
+describe`` shows is read from it; :func:`dataclass_from_params` builds the dataclass and its
+``__post_init__`` rejects what is out of range.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from moransac_core.config_checks import LIMITS, Limits
 
 __all__ = [
     'ParamSpec',
@@ -49,6 +52,8 @@ class ParamSpec:
     low, high : inclusive range of an int or float parameter (None: unbounded).
     choices : allowed values of a str parameter (listed in the description).
     read_only : the value is read once at startup.
+    constraint : the rule in words when a range cannot say it (an open bound: ``a finite
+        number > 0``), for ``additional_constraints``.
 
     """
 
@@ -59,6 +64,7 @@ class ParamSpec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    constraint: str = ''
 
 
 def attribute_docs(cls: type) -> dict[str, str]:
@@ -84,13 +90,13 @@ def attribute_docs(cls: type) -> dict[str, str]:
 def specs_from_dataclass(
     prefix: str,
     cls: type,
-    ranges: Mapping[str, tuple[float | None, float | None]] | None = None,
     read_only: bool = False,
     fields: Iterable[str] | None = None,
 ) -> list[ParamSpec]:
     """
     One :class:`ParamSpec` per field of the dataclass ``cls`` (or per name in ``fields``),
-    named ``prefix.field``.
+    named ``prefix.field``: its default, its docstring line, and the range and choices of its
+    :class:`~moransac_core.config_checks.Limits`.
     """
     defaults = cls()
     docs = attribute_docs(cls)
@@ -99,10 +105,16 @@ def specs_from_dataclass(
     for field in dataclasses.fields(cls):
         if names is not None and field.name not in names:
             continue
-        low, high = (ranges or {}).get(field.name, (None, None))
-        specs.append(ParamSpec(f'{prefix}.{field.name}', getattr(defaults, field.name),
-                               docs.get(field.name, field.name), low, high,
-                               read_only=read_only))
+        limits: Limits | None = field.metadata.get(LIMITS)
+        spec = ParamSpec(f'{prefix}.{field.name}', getattr(defaults, field.name),
+                         docs.get(field.name, field.name), read_only=read_only)
+        if limits is not None:
+            open_bound = ((limits.low_open and limits.low is not None)
+                          or (limits.high_open and limits.high is not None))
+            spec = dataclasses.replace(spec, low=limits.low, high=limits.high,
+                                       choices=limits.choices,
+                                       constraint=limits.rule() if open_bound else '')
+        specs.append(spec)
     return specs
 
 
@@ -116,6 +128,8 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     result = ParameterDescriptor(description=text, read_only=spec.read_only)
     if spec.choices:  # what `ros2 param describe` shows as the constraints
         result.additional_constraints = f'One of: {", ".join(spec.choices)}'
+    elif spec.constraint:  # an open bound, which the inclusive range cannot say
+        result.additional_constraints = spec.constraint[0].upper() + spec.constraint[1:]
     if isinstance(spec.default, bool) or (spec.low is None and spec.high is None):
         return result  # unbounded: no range (the dataclass checks the value)
     if isinstance(spec.default, int):

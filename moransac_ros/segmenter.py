@@ -89,8 +89,7 @@ CLEAR_ACK_S = 1.0
 """How long close() waits for the subscribers to take the DELETEALL that clears the markers."""
 INFO_WAIT_S = 0.5
 """How long a frame paired before any camera_info waits for one before it is skipped."""
-MERGE_RANGES = {'graph_neighbours': (1, 1000), 'max_gap_m': (0.0, 1.0),
-                'plane_distance_m': (0.0, 0.1), 'min_plane_fraction': (0.0, 1.0)}
+MERGE_FIELDS = ('graph_neighbours', 'max_gap_m', 'plane_distance_m', 'min_plane_fraction')
 """The merge thresholds the node exposes (MergeConfig's others keep their defaults)."""
 
 
@@ -124,11 +123,8 @@ def segmenter_specs() -> list[ParamSpec]:
                   'by at most this; 0: exact stamps.', 0.0, 1.0),
         ParamSpec('diagnostics_period_s', 1.0, 'Period of the /diagnostics status (counts, '
                   'latency, memory); 0: none.', 0.0, 3600.0, read_only=True),
-        *from_dataclass('pipeline', PipelineConfig,
-                        {'num_points': (64, 1_000_000), 'normals_knn': (3, 200),
-                         'seed': (0, 2**31 - 1)}),
-        *from_dataclass('merge', MergeConfig, MERGE_RANGES, read_only=True,
-                        fields=MERGE_RANGES),
+        *from_dataclass('pipeline', PipelineConfig),
+        *from_dataclass('merge', MergeConfig, read_only=True, fields=MERGE_FIELDS),
     ]
 
 

@@ -54,7 +54,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (['train', '--config', '{binary}'], 2, 'not a text (UTF-8) YAML file'),
     (['grasp'], 2, 'give either a FRAME file or --serve'),
     (['grasp', '{good}', '--method', 'ops', '--cup-radius-m', 'nan'], 2,
-     'cup_radius_m must be a finite number > 0'),
+     'cup_radius_m must be a number in (0.0, 0.5]'),
     (['grasp', '{good}', '--method', 'ops', '--strategy', 'best'], 2, 'invalid choice'),
     (['bench', 'merge', '--sizes', 'abc'], 2, '--sizes must be integers'),
     (['synth', '--n', '0', '--out', '{root}/s'], 2, 'expected a positive integer, got 0'),

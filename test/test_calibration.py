@@ -87,7 +87,7 @@ def _edit_views(folder: Path, edit) -> None:
 @pytest.mark.parametrize(('kwargs', 'message'), [
     ({'squares_x': 1}, 'BoardSpec.squares_x must be an int in [2, 100]'),
     ({'squares_y': 2.5}, 'BoardSpec.squares_y must be an int'),
-    ({'square_m': 0.0}, 'BoardSpec.square_m must be a length in (0, 1] m'),
+    ({'square_m': 0.0}, 'BoardSpec.square_m must be a number in (0.0, 1.0]'),
     ({'marker_m': 0.03}, 'BoardSpec.marker_m must be a length in (0, square_m = 0.03) m'),
     ({'dictionary': 'DICT_9X9_7'}, 'BoardSpec.dictionary must be an ArUco dictionary name'),
     ({'squares_x': 20, 'squares_y': 20, 'dictionary': 'DICT_4X4_100'},

@@ -19,7 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from moransac_core.config_checks import build_dataclass, fail, is_int, is_number
+from moransac_core.config_checks import (
+    build_dataclass,
+    check_limits,
+    fail,
+    is_int,
+    is_number,
+    limited,
+)
 from moransac_core.errors import ConfigError, MoransacError
 
 __all__ = [
@@ -74,24 +81,18 @@ class BoardSpec:
 
     """
 
-    squares_x: int = 7
-    squares_y: int = 5
-    square_m: float = 0.030
-    marker_m: float = 0.022
-    dictionary: str = 'DICT_5X5_100'
+    squares_x: int = limited(7, low=2, high=100, integer=True)
+    squares_y: int = limited(5, low=2, high=100, integer=True)
+    square_m: float = limited(0.030, low=0.0, high=1.0, low_open=True)
+    marker_m: float = limited(0.022, low=0.0, high=1.0, low_open=True)
+    dictionary: str = limited('DICT_5X5_100', choices=tuple(ARUCO_DICTIONARIES),
+                              words='an ArUco dictionary name such as DICT_5X5_100')
     legacy_pattern: bool = False
 
     def __post_init__(self) -> None:
-        for name in ('squares_x', 'squares_y'):
-            value = getattr(self, name)
-            if not (is_int(value) and 2 <= value <= 100):
-                fail(self, name, 'an int in [2, 100]')
-        if not (is_number(self.square_m) and 0 < self.square_m <= 1.0):
-            fail(self, 'square_m', 'a length in (0, 1] m')
-        if not (is_number(self.marker_m) and 0 < self.marker_m < self.square_m):
+        check_limits(self)
+        if not self.marker_m < self.square_m:
             fail(self, 'marker_m', f'a length in (0, square_m = {self.square_m}) m')
-        if self.dictionary not in ARUCO_DICTIONARIES:
-            fail(self, 'dictionary', 'an ArUco dictionary name such as DICT_5X5_100')
         needed = self.squares_x * self.squares_y // 2
         if needed > ARUCO_DICTIONARIES[self.dictionary]:
             fail(self, 'dictionary', f'one with at least {needed} markers for '

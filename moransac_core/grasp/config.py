@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.config_checks import check_limits, fail, limited
 
 __all__ = ['STRATEGIES', 'GraspConfig']
 
@@ -12,10 +12,6 @@ STRATEGIES = ('highest_centroid', 'seal_aware')
 """``highest_centroid``: the paper's rule; ``seal_aware``: where a cup of the configured radius
 seals best, still preferring the top of the pile."""
 
-_POSITIVE = ('cup_radius_m', 'max_plane_rms_m', 'max_footprint_rms_m', 'max_rim_step_m',
-             'height_scale_m')
-_NON_NEGATIVE = ('min_height_m', 'edge_margin_m', 'height_weight', 'edge_weight',
-                 'flatness_weight', 'angle_weight')
 
 
 @dataclass(frozen=True)
@@ -48,37 +44,24 @@ class GraspConfig:
 
     """
 
-    strategy: str = 'highest_centroid'
-    cup_radius_m: float = 0.015
-    min_cluster_points: int = 200
-    max_tilt_deg: float = 30.0
-    min_height_m: float = 0.01
-    max_plane_rms_m: float = 0.004
+    strategy: str = limited('highest_centroid', choices=STRATEGIES)
+    cup_radius_m: float = limited(0.015, low=0.0, high=0.5, low_open=True)
+    min_cluster_points: int = limited(200, low=3, high=10_000_000, integer=True)
+    max_tilt_deg: float = limited(30.0, low=0.0, high=90.0)
+    min_height_m: float = limited(0.01, low=0.0, high=10.0)
+    max_plane_rms_m: float = limited(0.004, low=0.0, low_open=True)
     over_table_only: bool = True
-    edge_margin_m: float = 0.003
-    max_footprint_rms_m: float = 0.0025
-    max_rim_step_m: float = 0.003
-    height_scale_m: float = 0.05
-    height_weight: float = 1.0
-    edge_weight: float = 0.5
-    flatness_weight: float = 0.25
-    angle_weight: float = 0.25
-    max_candidates_per_cluster: int = 8
+    edge_margin_m: float = limited(0.003, low=0.0)
+    max_footprint_rms_m: float = limited(0.0025, low=0.0, low_open=True)
+    max_rim_step_m: float = limited(0.003, low=0.0, low_open=True)
+    height_scale_m: float = limited(0.05, low=0.0, low_open=True)
+    height_weight: float = limited(1.0, low=0.0)
+    edge_weight: float = limited(0.5, low=0.0)
+    flatness_weight: float = limited(0.25, low=0.0)
+    angle_weight: float = limited(0.25, low=0.0)
+    max_candidates_per_cluster: int = limited(8, low=1, high=1000, integer=True)
 
     def __post_init__(self) -> None:
         if not isinstance(self.over_table_only, bool):
             fail(self, 'over_table_only', 'true or false')
-        if self.strategy not in STRATEGIES:
-            fail(self, 'strategy', f'one of {", ".join(STRATEGIES)}')
-        if not (is_int(self.min_cluster_points) and self.min_cluster_points >= 3):
-            fail(self, 'min_cluster_points', 'an int >= 3')
-        if not (is_int(self.max_candidates_per_cluster) and self.max_candidates_per_cluster >= 1):
-            fail(self, 'max_candidates_per_cluster', 'an int >= 1')
-        if not (is_number(self.max_tilt_deg) and 0 <= self.max_tilt_deg <= 90):
-            fail(self, 'max_tilt_deg', 'a number in [0, 90]')
-        for name in _POSITIVE:
-            if not (is_number(getattr(self, name)) and getattr(self, name) > 0):
-                fail(self, name, 'a finite number > 0')
-        for name in _NON_NEGATIVE:
-            if not (is_number(getattr(self, name)) and getattr(self, name) >= 0):
-                fail(self, name, 'a finite number >= 0')
+        check_limits(self)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from moransac_core.errors import ConfigError
+from moransac_core.config_checks import check_limits, limited
 from moransac_core.geometry.cloud import (
     NORMAL_METHODS,
     Cloud,
@@ -37,19 +37,13 @@ class PipelineConfig:
 
     """
 
-    num_points: int = 32768
-    normals_knn: int = 30
-    seed: int = 0
-    normals: str = 'image'
+    num_points: int = limited(32768, low=64, high=1_000_000, integer=True)
+    normals_knn: int = limited(30, low=3, high=200, integer=True)
+    seed: int = limited(0, low=0, high=2**31 - 1, integer=True)
+    normals: str = limited('image', choices=NORMAL_METHODS)
 
     def __post_init__(self) -> None:
-        if not 64 <= self.num_points <= 1_000_000:
-            raise ConfigError(f'num_points must be in [64, 1e6], got {self.num_points}')
-        if not 3 <= self.normals_knn <= 200:
-            raise ConfigError(f'normals_knn must be in [3, 200], got {self.normals_knn}')
-        if self.normals not in NORMAL_METHODS:
-            raise ConfigError(f'normals must be one of {", ".join(NORMAL_METHODS)}, got '
-                              f'{self.normals!r}')
+        check_limits(self)
 
 
 @dataclass

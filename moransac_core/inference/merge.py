@@ -96,7 +96,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from moransac_core.config_checks import fail, is_int, is_number
+from moransac_core.config_checks import check_limits, limited
 from moransac_core.geometry.planes import (
     INVALID_PLANE,
     fit_plane_svd,
@@ -149,23 +149,14 @@ class MergeConfig:
 
     """
 
-    graph_neighbours: int = 16
-    max_gap_m: float = 0.2
-    plane_distance_m: float = 0.008
-    min_plane_fraction: float = 0.8
-    relink_rounds: int = 3
+    graph_neighbours: int = limited(16, low=1, high=1000, integer=True)
+    max_gap_m: float = limited(0.2, low=0.0, high=1.0, low_open=True)
+    plane_distance_m: float = limited(0.008, low=0.0, high=0.1, low_open=True)
+    min_plane_fraction: float = limited(0.8, low=0.0, high=1.0, low_open=True, high_open=True)
+    relink_rounds: int = limited(3, low=0, integer=True)
 
     def __post_init__(self) -> None:
-        for name, low in (('graph_neighbours', 1), ('relink_rounds', 0)):
-            if not (is_int(getattr(self, name)) and getattr(self, name) >= low):
-                fail(self, name, f'an int >= {low}')
-        for name in ('max_gap_m', 'plane_distance_m', 'min_plane_fraction'):
-            value = getattr(self, name)
-            number = is_number(value) and value > 0
-            if name == 'min_plane_fraction' and not (number and value < 1):
-                fail(self, name, 'in (0, 1)')
-            if not number:
-                fail(self, name, 'a finite number > 0')
+        check_limits(self)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from moransac_core.config_checks import build_dataclass, fail, is_int, is_number
+from moransac_core.config_checks import (
+    build_dataclass,
+    check_limits,
+    fail,
+    is_int,
+    is_number,
+    limited,
+)
 from moransac_core.errors import ConfigError
 from moransac_core.geometry.transforms import translation_quaternion_to_matrix
 from moransac_core.robot.errors import SafetyError
@@ -58,11 +65,6 @@ def _vector_field(owner: object, name: str, size: int) -> None:
             and all(is_number(v) for v in value)):
         fail(owner, name, f'{size} finite numbers')
     object.__setattr__(owner, name, tuple(float(v) for v in value))
-
-
-def _choice(owner: object, name: str, options: tuple[str, ...]) -> None:
-    if getattr(owner, name) not in options:
-        fail(owner, name, 'one of ' + ', '.join(repr(o) for o in options))
 
 
 def _positive(owner: object, name: str, upper: float = math.inf) -> None:
@@ -148,7 +150,7 @@ class RobotConfig:
 
     """
 
-    backend: str = 'sim'
+    backend: str = limited('sim', choices=BACKENDS)
     ip: str = '192.168.1.10'
     dry_run: bool = True
     connect_timeout_s: float = 5.0
@@ -160,16 +162,16 @@ class RobotConfig:
     rtde_frequency_hz: float = 125.0
     use_external_control_urcap: bool = False
     ur_cap_port: int = 50002
-    suction_output: str = 'standard'
+    suction_output: str = limited('standard', choices=('standard', 'tool'))
     suction_output_index: int = 0
     suction_active_high: bool = True
     blow_off_output_index: int = -1
-    vacuum_input: str = 'digital'
+    vacuum_input: str = limited('digital', choices=('digital', 'analog'))
     vacuum_input_index: int = 0
     vacuum_active_high: bool = True
     vacuum_threshold: float = 5.0
     stop_accel_m_s2: float = 4.0
-    cell_check: str = 'verify'
+    cell_check: str = limited('verify', choices=CELL_CHECKS)
     tcp_offset: tuple[float, ...] = (0.0, 0.0, 0.15, 0.0, 0.0, 0.0)
     tcp_tolerance_m: float = 0.001
     payload_kg: float = 0.5
@@ -179,7 +181,7 @@ class RobotConfig:
     isolate_driver: bool = True
 
     def __post_init__(self) -> None:
-        _choice(self, 'backend', BACKENDS)
+        check_limits(self)  # the choices
         if not (isinstance(self.ip, str) and self.ip.strip()):
             fail(self, 'ip', 'a non-empty host name or address')
         for name in ('dry_run', 'use_external_control_urcap', 'suction_active_high',
@@ -193,7 +195,6 @@ class RobotConfig:
         _positive(self, 'rtde_frequency_hz', 500.0)
         if not (is_int(self.ur_cap_port) and 0 < self.ur_cap_port < 65536):
             fail(self, 'ur_cap_port', 'a port number in [1, 65535]')
-        _choice(self, 'suction_output', ('standard', 'tool'))
         top = 7 if self.suction_output == 'standard' else 1
         if not (is_int(self.suction_output_index) and 0 <= self.suction_output_index <= top):
             fail(self, 'suction_output_index', f'an int in [0, {top}] for a '
@@ -202,7 +203,6 @@ class RobotConfig:
                 and self.blow_off_output_index != self.suction_output_index):
             fail(self, 'blow_off_output_index', f'-1 (none) or an int in [0, {top}] other '
                  'than suction_output_index')
-        _choice(self, 'vacuum_input', ('digital', 'analog'))
         top = 17 if self.vacuum_input == 'digital' else 1
         if not (is_int(self.vacuum_input_index) and 0 <= self.vacuum_input_index <= top):
             fail(self, 'vacuum_input_index', f'an int in [0, {top}] for a '
@@ -212,7 +212,6 @@ class RobotConfig:
         _positive(self, 'stop_accel_m_s2', 20.0)
         if not (is_number(self.min_speed_scaling) and 0 < self.min_speed_scaling <= 1):
             fail(self, 'min_speed_scaling', 'in (0, 1]')
-        _choice(self, 'cell_check', CELL_CHECKS)
         _vector_field(self, 'tcp_offset', 6)
         if max(abs(v) for v in self.tcp_offset[:3]) > 0.5:
             fail(self, 'tcp_offset', 'a TCP within 0.5 m of the flange')
@@ -361,13 +360,14 @@ class PickConfig:
     release_retries: int = 2
     max_capture_drift_m: float = 0.01
     retreat_on_vacuum_failure: bool = True
-    contact: str = 'vacuum'
+    contact: str = limited('vacuum', choices=CONTACT_MODES)
     contact_overtravel_m: float = 0.015
     contact_force_n: float = 15.0
     blow_off_s: float = 0.2
     release_check: bool = True
 
     def __post_init__(self) -> None:
+        check_limits(self)  # the choices
         _vector_field(self, 'observe_pose', 6)
         _vector_field(self, 'place_pose', 6)
         for name in ('pre_grasp_offset_m', 'lift_height_m'):
@@ -384,7 +384,6 @@ class PickConfig:
             fail(self, 'release_retries', 'an int in [0, 10]')
         _positive(self, 'max_capture_drift_m')
         _flag(self, 'retreat_on_vacuum_failure')
-        _choice(self, 'contact', CONTACT_MODES)
         if not (is_number(self.contact_overtravel_m) and self.push_depth_m
                 <= self.contact_overtravel_m <= 0.1):
             fail(self, 'contact_overtravel_m', f'a number in [push_depth_m '

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from moransac_core.config_checks import fail, is_number
+from moransac_core.config_checks import check_limits, fail, limited
 from moransac_core.geometry.transforms import as_transform, pose_to_matrix
 from moransac_core.robot.config import HandEye
 from moransac_core.robot.pick import PickPlan
@@ -43,8 +43,6 @@ __all__ = [
     'waypoint_transforms',
 ]
 
-TF_HZ_RANGE = (0.1, 100.0)
-"""Inclusive range of :attr:`FramesConfig.tf_publish_hz`."""
 _FRAME_ID = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_./-]*')
 
 
@@ -72,7 +70,7 @@ class FramesConfig:
     tcp_frame: str = 'moransac_tcp'
     camera_frame: str = 'camera_color_optical_frame'
     publish_tf: bool = True
-    tf_publish_hz: float = 10.0
+    tf_publish_hz: float = limited(10.0, low=0.1, high=100.0)
 
     def __post_init__(self) -> None:
         names = ('base_frame', 'tcp_frame', 'camera_frame')
@@ -88,9 +86,7 @@ class FramesConfig:
                 fail(self, name, f'distinct from {other}')
         if not isinstance(self.publish_tf, bool):
             fail(self, 'publish_tf', 'true or false')
-        low, high = TF_HZ_RANGE
-        if not (is_number(self.tf_publish_hz) and low <= self.tf_publish_hz <= high):
-            fail(self, 'tf_publish_hz', f'a number in [{low}, {high}]')
+        check_limits(self)
 
     @property
     def tf_period_s(self) -> float:

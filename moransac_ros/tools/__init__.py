@@ -10,4 +10,5 @@ them.
 * :mod:`~moransac_ros.tools.soak`: a long replay at camera rate, memory and latency by window.
 * :mod:`~moransac_ros.tools.trigger`: call a ``std_srvs/Trigger`` service (no ros2cli needed).
 * :mod:`~moransac_ros.tools.harness`: node processes, a probe node, progress lines.
+* :mod:`~moransac_ros.tools.param_docs`: docs/PARAMETERS.md from the nodes' parameter specs.
 """
