@@ -62,9 +62,10 @@ def parameter_page() -> str:
     """The whole page, a table a node."""
     lines = ['# Node parameters', '',
              'Written by `python -m moransac_ros.tools.param_docs` from the specs the nodes '
-             'declare; defaults and descriptions come from the core config dataclasses, ranges and '
-             "choices from their fields' limits (`moransac_core.config_checks.limited`). "
-             '"startup": read once at start (read-only).', '']
+             'declare; defaults and descriptions come from the core config dataclasses, '
+             "ranges and choices from their fields' limits "
+             '(`moransac_core.config_checks.limited`). "startup": read once at start '
+             '(read-only).', '']
     for node, specs in _specs().items():
         lines += [f'## {node}', '', '| parameter | default | accepts | startup | what |',
                   '|---|---|---|---|---|']
