@@ -80,7 +80,8 @@ def stamp_to_ns(stamp: Time) -> int:
 
 def ns_to_stamp(stamp_ns: int) -> Time:
     """The ``builtin_interfaces/Time`` of ``stamp_ns`` nanoseconds (the inverse of
-    :func:`stamp_to_ns`)."""
+    :func:`stamp_to_ns`).
+    """
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
 

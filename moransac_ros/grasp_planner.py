@@ -142,7 +142,8 @@ RELEASE_RETRY_S = 2.0
 
 def grasp_planner_specs() -> list[ParamSpec]:
     """Every parameter of the node; ``config/grasp_planner.yaml`` and ``config/robot.yaml``
-    mirror the defaults."""
+    mirror the defaults.
+    """
     driver = [f.name for f in fields(RobotConfig) if f.name != 'dry_run']
     specs = [
         ParamSpec('dry_run', RobotConfig().dry_run, 'Plan and check every pick but send '
@@ -161,7 +162,8 @@ def grasp_planner_specs() -> list[ParamSpec]:
 
 def setup_from_params(values: dict) -> RobotSetup:
     """The :class:`RobotSetup` of the ``robot.*``, ``safety.*``, ``pick.*``, ``hand_eye.*``
-    and ``dry_run`` parameters (ConfigError when invalid)."""
+    and ``dry_run`` parameters (ConfigError when invalid).
+    """
     driver = dataclass_from_params('robot', RobotConfig, {**values,
                                                           'robot.dry_run': values['dry_run']})
     return RobotSetup(driver, dataclass_from_params('safety', SafetyConfig, values),
@@ -351,7 +353,8 @@ class GraspPlannerNode(Node):
 
     def _arm_rested(self) -> None:
         """After the arm moved: only clouds that arrive from now on (plus the segmentation's
-        latency) were taken at rest."""
+        latency) were taken at rest.
+        """
         self._rest_since_ns = time.monotonic_ns()
         try:
             self._rest_pose = self._robot.tcp_pose()
@@ -477,7 +480,8 @@ class GraspPlannerNode(Node):
 
     def _publish_plan(self, outcome: PickOutcome) -> None:
         """The planned pick in the base frame: its target pose and its waypoints' markers
-        (a plan refused before planning clears the last one's markers)."""
+        (a plan refused before planning clears the last one's markers).
+        """
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._frames.base_frame)
         plan = outcome.plan
         if plan is None:

@@ -39,7 +39,8 @@ def output_qos(depth: int = 2) -> QoSProfile:
 
 def latched_qos(depth: int = 10) -> QoSProfile:
     """A state: reliable, keep-last ``depth``, transient local, so that a subscriber that
-    joins late (``ros2 topic echo`` after a pick) still gets the latest."""
+    joins late (``ros2 topic echo`` after a pick) still gets the latest.
+    """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -46,7 +46,8 @@ def tf_qos() -> QoSProfile:
 
 def static_tf_qos() -> QoSProfile:
     """``/tf_static``, as tf2_ros's StaticTransformBroadcaster offers it: reliable,
-    transient-local, depth 1 (a late listener still gets the last message)."""
+    transient-local, depth 1 (a late listener still gets the last message).
+    """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -23,12 +23,12 @@ __all__ = ['add_pipeline_options', 'first_available', 'float_triple', 'floats', 
 
 
 def split_list(text: str) -> list[str]:
-    """argparse type: ``a, b,,c`` -> ``['a', 'b', 'c']`` (empty items dropped)."""
+    """Argparse type: ``a, b,,c`` -> ``['a', 'b', 'c']`` (empty items dropped)."""
     return [item.strip() for item in text.split(',') if item.strip()]
 
 
 def floats(text: str) -> list[float]:
-    """argparse type: comma-separated numbers."""
+    """Argparse type: comma-separated numbers."""
     try:
         return [float(item) for item in split_list(text)]
     except ValueError as exc:
@@ -44,7 +44,7 @@ def _integer(text: str, what: str) -> int:
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an int > 0."""
+    """Argparse type: an int > 0."""
     value = _integer(text, 'a positive integer')
     if value <= 0:
         raise argparse.ArgumentTypeError(f'expected a positive integer, got {text}')
@@ -52,7 +52,7 @@ def positive_int(text: str) -> int:
 
 
 def non_negative_int(text: str) -> int:
-    """argparse type: an int >= 0."""
+    """Argparse type: an int >= 0."""
     value = _integer(text, 'a non-negative integer')
     if value < 0:
         raise argparse.ArgumentTypeError(f'expected a non-negative integer, got {text}')
@@ -60,7 +60,7 @@ def non_negative_int(text: str) -> int:
 
 
 def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
+    """Argparse type: a finite number > 0."""
     try:
         value = float(text)
     except ValueError as error:
@@ -71,7 +71,7 @@ def positive_float(text: str) -> float:
 
 
 def float_triple(text: str) -> tuple[float, float, float]:
-    """argparse type: ``x,y,z``, three finite numbers."""
+    """Argparse type: ``x,y,z``, three finite numbers."""
     try:
         values = tuple(float(v) for v in text.split(','))
     except ValueError as error:

@@ -189,7 +189,8 @@ def _cell(value: object) -> str:
 
 def markdown(rows: Sequence[dict]) -> str:
     """A markdown table of ``rows``: every key of any row, in order of appearance (``total``
-    and ``node`` last); '-' where a row has none (a baseline has no network stage)."""
+    and ``node`` last); '-' where a row has none (a baseline has no network stage).
+    """
     if not rows:
         return ''
     keys = list(dict.fromkeys(key for row in rows for key in row))

@@ -569,7 +569,8 @@ class BoundaryEvidence:
 
     def _seam_share(self, pairs: _Pairs) -> float:
         """The share of the walked boundary lines (at most ``free_space_pairs``, spread along
-        the boundary) that cross a gap (:meth:`_gaps`)."""
+        the boundary) that cross a gap (:meth:`_gaps`).
+        """
         config = self.config
         count = len(pairs.own)
         walked = np.arange(count)
@@ -582,7 +583,8 @@ class BoundaryEvidence:
 
     def _gaps(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """:meth:`_gap` of every pair ``(p[i], q[i])`` at once (m,) bool: the lines padded to
-        the longest, each pixel's tests masked to its own line."""
+        the longest, each pixel's tests masked to its own line.
+        """
         config = self.config
         du, dv = self.u[q] - self.u[p], self.v[q] - self.v[p]
         steps = np.maximum(np.abs(du), np.abs(dv))
@@ -805,7 +807,8 @@ def _build_unique_links(numba: Any) -> Callable[..., tuple[np.ndarray, np.ndarra
 @dataclass(frozen=True)
 class _Links:
     """The links the seam split walks: start pixel, step to the other end, its cluster's
-    plane and the free-space margin τ, all (m,) or (m, 4)."""
+    plane and the free-space margin τ, all (m,) or (m, 4).
+    """
 
     u: np.ndarray
     v: np.ndarray

@@ -542,7 +542,8 @@ def _closer_than(points_a: np.ndarray, points_b: np.ndarray, gap: float) -> bool
 
 def _build_any_closer(numba: Any) -> Callable[..., bool]:
     """Whether two point sets (n, 3), (m, 3) have a pair closer than sqrt(``gap2``): every
-    pair, stopping at the first, compiled."""
+    pair, stopping at the first, compiled.
+    """
 
     @numba.njit(cache=True)
     def any_closer(small: np.ndarray, large: np.ndarray,

@@ -37,7 +37,8 @@ _OPSET = 17
 
 def onnxruntime_version() -> str | None:
     """The installed ONNX Runtime's version, or None where it (or ``onnx``, which torch's
-    exporter needs) is not installed."""
+    exporter needs) is not installed.
+    """
     try:
         import onnx  # noqa: F401
         import onnxruntime

@@ -38,7 +38,8 @@ class DriverMissingError(RobotError):
 
 class CellSetupError(RobotError):
     """The controller's TCP or payload differs from the configuration (``robot.tcp_offset``,
-    ``robot.payload_kg``); nothing moves until they match, and a reconnect does not help."""
+    ``robot.payload_kg``); nothing moves until they match, and a reconnect does not help.
+    """
 
 
 class RobotConnectionError(RobotError):
@@ -47,7 +48,8 @@ class RobotConnectionError(RobotError):
 
 class RegistersInUseError(RobotConnectionError):
     """Another client (a fieldbus adapter, the UR ROS driver) owns the RTDE input registers
-    ur_rtde needs; a reconnect does not help until it is stopped."""
+    ur_rtde needs; a reconnect does not help until it is stopped.
+    """
 
 
 class RobotTimeoutError(RobotConnectionError):
@@ -80,7 +82,8 @@ class MotionStoppedError(RobotError):
 
 class ReleaseError(RobotError):
     """The object did not leave the cup: the vacuum still reads sealed after the release
-    (and the blow-off); it hangs on the cup until a person takes it off."""
+    (and the blow-off); it hangs on the cup until a person takes it off.
+    """
 
 
 class VacuumError(RobotError):

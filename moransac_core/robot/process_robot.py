@@ -325,7 +325,8 @@ class ProcessRobot(CommandGate, Robot):
     @property
     def heartbeat_s(self) -> float:
         """During a move the worker says it is alive every poll; a gap longer than this (its
-        three bounded reads of one poll, and some slack) means it froze."""
+        three bounded reads of one poll, and some slack) means it froze.
+        """
         return 3 * self.config.io_timeout_s + SLACK_S
 
     def move_deadline_s(self, start: object, target: object, speed_m_s: float,
@@ -531,7 +532,8 @@ class ProcessRobot(CommandGate, Robot):
 
     def clear_stop(self) -> None:
         """Allow the worker's moves again after :meth:`request_stop` (a worker that cannot
-        answer is replaced at the next connect, with no stop pending)."""
+        answer is replaced at the next connect, with no stop pending).
+        """
         if self.dry_run or self._worker is None:
             return
         with contextlib.suppress(RobotError):

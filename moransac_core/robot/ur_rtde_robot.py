@@ -186,7 +186,8 @@ def _socket_error(what: str, timeout_s: float, error: OSError, hang_note: str = 
 
 def rotation_angle(pose_a: np.ndarray, pose_b: np.ndarray) -> float:
     """The angle (rad) between the orientations of two (6,) UR poses: their rotation vectors
-    compared as rotations (a tool straight down reads [pi, 0, 0] or [-pi, 0, 0] alike)."""
+    compared as rotations (a tool straight down reads [pi, 0, 0] or [-pi, 0, 0] alike).
+    """
     relative = rotvec_to_matrix(pose_a[3:6]).T @ rotvec_to_matrix(pose_b[3:6])
     return math.acos(max(-1.0, min(1.0, (float(np.trace(relative)) - 1.0) / 2.0)))
 
@@ -580,7 +581,8 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def protective_stopped(self) -> bool:
         """True while any safety-status bit but normal and reduced mode is set (a protective,
-        safeguard or emergency stop, a violation, a fault, recovery mode)."""
+        safeguard or emergency stop, a violation, a fault, recovery mode).
+        """
         receive = self._need('receive')
         bits = int(self._call('getSafetyStatusBits', receive.getSafetyStatusBits))
         return safety_error('safety status', bits) is not None
@@ -631,7 +633,8 @@ class UrRtdeRobot(CommandGate, Robot):
     def _move(self, pose: object, speed_m_s: float, accel_m_s2: float,
               contact: tuple[str, float] | None) -> bool:
         """The checked, watched ``moveL`` of :meth:`move_linear` and
-        :meth:`move_until_contact`; True when a contact stopped it."""
+        :meth:`move_until_contact`; True when a contact stopped it.
+        """
         target = self._gated_move(pose, speed_m_s, accel_m_s2)
         if target is None:
             return False
@@ -857,7 +860,8 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def _safety_holds_arm(self) -> bool:
         """True when a stopping safety-status bit is set (False when unreadable: stopL is
-        tried then)."""
+        tried then).
+        """
         receive = self._receive
         if receive is None or self._broken:
             return False

@@ -563,7 +563,8 @@ class Trainer:
 
 def teacher_cache_dir(config: TrainConfig, out_dir: str | os.PathLike[str]) -> Path:
     """Where the run caches the teacher's labels: ``data.teacher_cache_dir`` or
-    ``<out_dir>/teacher_cache``."""
+    ``<out_dir>/teacher_cache``.
+    """
     if config.data.teacher_cache_dir is not None:
         return Path(config.data.teacher_cache_dir).expanduser()
     return Path(out_dir) / 'teacher_cache'

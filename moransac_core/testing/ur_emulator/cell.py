@@ -89,7 +89,8 @@ class CellMixin(EmulatorHost):
 
     def _script_has(self, e_series: tuple[int, int], cb3: tuple[int, int] | None) -> bool:
         """Whether ur_rtde keeps a script line marked ``$e_series`` (``|cb3``) for the
-        controller version the emulator reports."""
+        controller version the emulator reports.
+        """
         major, minor = self.config.controller_version[:2]
         if major >= 5:
             return (major, minor) >= e_series
@@ -109,7 +110,8 @@ class CellMixin(EmulatorHost):
     @property
     def tcp_force(self) -> list[float]:
         """``actual_TCP_force``: the surface's spring push (base +z) while the TCP is below
-        it, ``contact_stiffness_n_m`` N/m of penetration; zero above."""
+        it, ``contact_stiffness_n_m`` N/m of penetration; zero above.
+        """
         with self.lock:
             return [0.0, 0.0, self.config.contact_stiffness_n_m
                     * self._penetration(self.state.pose), 0.0, 0.0, 0.0]
@@ -219,7 +221,8 @@ class CellMixin(EmulatorHost):
 
     def _in_contact(self, direction: list[float]) -> bool:
         """``tool_contact(direction)``: the TCP is at or below the surface and pushes into
-        it (``direction``, or with zeros the arm's own motion, points down)."""
+        it (``direction``, or with zeros the arm's own motion, points down).
+        """
         state = self.state
         if sum(direction) < 1e-10:  # the script's pose_is_null
             direction = list(getattr(state.move, 'direction', [0.0] * 6))
@@ -227,7 +230,8 @@ class CellMixin(EmulatorHost):
 
     def _contact_point(self) -> list[float]:
         """Where the TCP first touched the surface on its way here (the pose now if it
-        started below it)."""
+        started below it).
+        """
         state = self.state
         direction = list(getattr(state.move, 'direction', [0.0] * 6))
         depth = self._penetration(state.pose)
@@ -287,7 +291,8 @@ class CellMixin(EmulatorHost):
     def _watchdog_clock(self) -> float:
         """The clock the watchdog counts in: emulator seconds, or wall seconds with
         ``config.watchdog_clock == 'wall'`` (a client kicking at a wall rate, at any
-        ``time_scale``)."""
+        ``time_scale``).
+        """
         return time.monotonic() if self.config.watchdog_clock == 'wall' else self.now()
 
     def _internal_done(self, t: float) -> None:
@@ -295,7 +300,8 @@ class CellMixin(EmulatorHost):
 
     def _kick(self, names: object) -> None:
         """An input package arrived: it kicks the watchdog when it writes the watched
-        register."""
+        register.
+        """
         if self._watchdog_hz is not None and self._watchdog_register in names:  # type: ignore[operator]
             self._last_kick = self._watchdog_clock()
 

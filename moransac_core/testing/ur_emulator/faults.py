@@ -48,7 +48,6 @@ _CATEGORY_0_BITS = 1 << SafetyBit.VIOLATION | 1 << SafetyBit.FAULT
 class FaultsMixin(EmulatorHost):
     """Every fault the emulator injects, and the safety stops' model."""
 
-
     def _init_faults(self) -> None:
         self._resume_spec: tuple | None = None
         self._stall = False
@@ -103,7 +102,8 @@ class FaultsMixin(EmulatorHost):
 
     def safeguard_reset(self) -> bool:
         """The Safeguard Reset input (or the dashboard's ``play``): resume a paused program
-        once no stop holds the arm; True when it resumed."""
+        once no stop holds the arm; True when it resumed.
+        """
         with self.lock:
             return self._resume(self.now())
 
@@ -220,7 +220,8 @@ class FaultsMixin(EmulatorHost):
 
     def _stalls_new_connection(self) -> str | None:
         """For a new RTDE connection: None (serve it), ``'version'`` (answer only ``'V'``)
-        or ``'silent'``."""
+        or ``'silent'``.
+        """
         with self.lock:
             if not self._stall:
                 return None
@@ -311,12 +312,14 @@ class FaultsMixin(EmulatorHost):
 
     def set_registers_in_use(self, on: bool = True) -> None:
         """Answer every input-register setup with ``IN_USE``, as a controller whose
-        EtherNet/IP, PROFINET or MODBUS adapter (or another RTDE client) holds them."""
+        EtherNet/IP, PROFINET or MODBUS adapter (or another RTDE client) holds them.
+        """
         with self.lock:
             self._registers_in_use = bool(on)
 
     def set_speed_slider(self, fraction: float) -> None:
         """Set the pendant's speed slider (0-1): moves run at that fraction of their speed,
-        also the one under way, and RTDE reports it as ``target_speed_fraction``."""
+        also the one under way, and RTDE reports it as ``target_speed_fraction``.
+        """
         with self.lock:
             self.state.speed_slider = min(1.0, max(0.0, float(fraction)))

@@ -103,7 +103,8 @@ class LinearMove:
 
     def elapsed(self, t: float) -> float:
         """Seconds of the profile covered at emulator time ``t``: wall time times the speed
-        scaling (the pendant's slider), which stretches a real move."""
+        scaling (the pendant's slider), which stretches a real move.
+        """
         since = self.t0 if self._since is None else self._since
         return self._elapsed_s + max(0.0, t - since) * self.scale
 
@@ -140,7 +141,8 @@ class LinearMove:
 
     def speed(self, t: float) -> float:
         """The TCP's path speed at emulator time ``t`` (m/s of emulator time, the slider's
-        scaling included)."""
+        scaling included).
+        """
         distance = self.distance_m
         if distance <= 0:
             return 0.0
