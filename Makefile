@@ -91,8 +91,12 @@ test-avx2: install
 	$(PRELOAD) $(PY) scripts/cpu_emulation.py avx2 -- $(PY) -m pytest -q $(PYTEST_ARGS) \
 	  $(NUMERIC_TESTS)
 
+# ruff (with the docstring rules of ament_pep257's list, ruff.toml) and mypy, strict on the
+# core library (mypy.ini); `.ci/run` runs it before the tests.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check .
+	$(STEP) "lint: ruff check . (docstrings too), mypy --strict moransac_core"
+	@$(VENV)/bin/ruff check .
+	@$(VENV)/bin/mypy
 
 clean:
 	rm -rf out build *.egg-info .pytest_cache

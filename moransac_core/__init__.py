@@ -4,4 +4,6 @@ Pure-Python core of moransac: geometry, I/O, synthetic scenes, metrics and plane
 Nothing here imports rclpy or any ROS message package; ``moransac_ros`` wraps this library.
 """
 
+__all__: list[str] = []
+
 __version__ = '0.1.0'

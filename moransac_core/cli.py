@@ -1,6 +1,8 @@
 """
-The ``moransac`` command: synthetic data, segmentation, evaluation, training, benchmarks,
-grasping, calibration and the demo (one module a sub-command in :mod:`moransac_core.commands`).
+The ``moransac`` command and its sub-commands.
+
+The sub-commands: synthetic data, segmentation, evaluation, training, benchmarks, grasping,
+calibration and the demo (one module a sub-command in :mod:`moransac_core.commands`).
 
 Every expected failure is one line on stderr naming the input and the problem; a bad frame in a
 batch is reported and skipped, and the exit status is 1 at the end.
@@ -11,8 +13,11 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import cast
 
 from moransac_core.errors import MoransacError
+
+__all__ = ['build_parser', 'main']
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,7 +38,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return command(args.command).run(args)
+        return cast(int, command(args.command).run(args))
     except MoransacError as exc:
         print(f'moransac {args.command}: {exc}', file=sys.stderr)
         return 2

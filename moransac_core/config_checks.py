@@ -19,12 +19,12 @@ def fail(owner: object, name: str, rule: str) -> None:
 
 
 def is_int(value: object) -> bool:
-    """True for an int that is not a bool."""
+    """Return True for an int that is not a bool."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 
 def is_number(value: object) -> bool:
-    """True for a finite int or float that is not a bool."""
+    """Return True for a finite int or float that is not a bool."""
     return (isinstance(value, (int, float)) and not isinstance(value, bool)
             and math.isfinite(value))
 
@@ -32,9 +32,11 @@ def is_number(value: object) -> bool:
 def build_dataclass(cls: type, values: object, where: str,
                     prefix_config_errors: bool = False) -> Any:
     """
-    ``cls(**values)`` after rejecting a non-mapping and unknown keys, naming them by their
-    dotted path under ``where``; a TypeError of the constructor (and, with
-    ``prefix_config_errors``, its ConfigError) becomes a ConfigError prefixed ``where: ``.
+    Build ``cls(**values)`` after rejecting a non-mapping and unknown keys.
+
+    The keys are named by their dotted path under ``where``; a TypeError of the constructor
+    (and, with ``prefix_config_errors``, its ConfigError) becomes a ConfigError prefixed
+    ``where: ``.
     """
     if not isinstance(values, dict):
         raise ConfigError(f'{where} must be a mapping of {cls.__name__} fields, got '
@@ -58,9 +60,10 @@ LIMITS = 'moransac.limits'
 @dataclass(frozen=True)
 class Limits:
     """
-    What a config field accepts, declared once in its metadata (:func:`limited`): read by
-    the dataclass's ``__post_init__`` (:func:`check_limits`), by the ROS parameter
-    descriptors (range, ``additional_constraints``) and by the parameter docs.
+    What a config field accepts, declared once in its metadata (:func:`limited`).
+
+    It is read by the dataclass's ``__post_init__`` (:func:`check_limits`), by the ROS
+    parameter descriptors (range, ``additional_constraints``) and by the parameter docs.
 
     Attributes
     ----------
@@ -93,7 +96,7 @@ class Limits:
                                      else number <= self.high)
 
     def rule(self) -> str:
-        """The rule in words, e.g. ``an int in [64, 1000000]`` or ``a number > 0``."""
+        """Return the rule in words, e.g. ``an int in [64, 1000000]`` or ``a number > 0``."""
         if self.words:
             return self.words
         if self.choices:
@@ -114,8 +117,9 @@ class Limits:
 
 def limited(default: Any = MISSING, *, default_factory: Any = MISSING, **limits: Any) -> Any:
     """
-    A dataclass ``field`` whose :class:`Limits` (the keyword arguments) live in its metadata:
-    ``num_points: int = limited(32768, low=64, high=1_000_000, integer=True)``.
+    Return a dataclass ``field`` with :class:`Limits` (the keyword arguments) in its metadata.
+
+    For example: ``num_points: int = limited(32768, low=64, high=1_000_000, integer=True)``.
     """
     metadata = {LIMITS: Limits(**limits)}
     if default_factory is not MISSING:
@@ -124,7 +128,7 @@ def limited(default: Any = MISSING, *, default_factory: Any = MISSING, **limits:
 
 
 def field_limits(cls: type | object, name: str) -> Limits | None:
-    """The :class:`Limits` of field ``name`` of the dataclass ``cls``, or None."""
+    """Return the :class:`Limits` of field ``name`` of the dataclass ``cls``, or None."""
     for item in fields(cls):  # type: ignore[arg-type]
         if item.name == name:
             return item.metadata.get(LIMITS)

@@ -1,5 +1,7 @@
 """Exceptions raised by moransac_core; each carries a one-line, user-facing message."""
 
+__all__ = ['ConfigError', 'FrameError', 'MethodUnavailableError', 'MoransacError']
+
 
 class MoransacError(Exception):
     """Base class of every error moransac_core raises on purpose."""

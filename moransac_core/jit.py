@@ -26,13 +26,14 @@ __all__ = ['NO_JIT_ENV', 'kernel']
 NO_JIT_ENV = 'MORANSAC_NO_JIT'
 """Set to 1 to run the numpy references instead of the compiled kernels."""
 
-_BUILT: dict[Callable[..., Any], Any] = {}
+_BUILT: dict[Callable[..., Any], Callable[..., Any] | None] = {}
 
 
 def kernel(build: Callable[[Any], Callable[..., Any]]) -> Callable[..., Any] | None:
     """
-    The kernel ``build(numba)`` returns (built once per process), or None without numba or
-    with ``MORANSAC_NO_JIT=1``.
+    Return the kernel that ``build(numba)`` returns (built once per process).
+
+    Return None instead without numba or with ``MORANSAC_NO_JIT=1``.
     """
     if os.environ.get(NO_JIT_ENV, '') not in ('', '0'):
         return None

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+
+__all__ = ['draw_pick', 'label_boundaries', 'label_colors', 'overlay', 'save_png',
+           'side_by_side']
 
 
 def label_colors(num_labels: int, seed: int = 7) -> np.ndarray:
@@ -41,7 +45,7 @@ def overlay(rgb: np.ndarray, labels: np.ndarray, alpha: float = 0.55) -> np.ndar
     out = np.where(labels[..., None] > 0,
                    (1 - alpha) * rgb + alpha * colours, grey).astype(np.uint8)
     out[label_boundaries(labels)] = 255
-    return out
+    return cast(np.ndarray, out)
 
 
 def save_png(path: str | Path, image: np.ndarray) -> Path:
@@ -68,9 +72,10 @@ def draw_pick(image: np.ndarray, K: np.ndarray, point: np.ndarray, normal: np.nd
               radius_m: float, colour: tuple[int, int, int], thickness_px: int = 2,
               ) -> np.ndarray:
     """
-    Draw a suction pick on ``image`` (H, W, 3) uint8, in place: the cup's rim (a circle of
-    ``radius_m`` around camera-frame ``point`` in the plane of ``normal``, projected through K)
-    and a cross at its centre. Returns ``image``.
+    Draw a suction pick on ``image`` (H, W, 3) uint8, in place, and return ``image``.
+
+    The pick is drawn as the cup's rim (a circle of ``radius_m`` around camera-frame ``point``
+    in the plane of ``normal``, projected through K) and a cross at its centre.
     """
     point, normal = np.asarray(point, np.float64), np.asarray(normal, np.float64)
     normal = normal / np.linalg.norm(normal)

@@ -1,12 +1,14 @@
-"""
+r"""
+Capture the hand-eye calibration views of a ChArUco board with the arm.
+
 The ``calibrate_capture`` tool (``ros2 run moransac_ros calibrate_capture``): moves the arm
 through calibration poses and takes a colour frame of the ChArUco board at each, writing the
 views folder that ``moransac calibrate solve`` reads.
 
 .. code-block:: sh
 
-    ros2 run moransac_ros calibrate_capture --ros-args -p out:=views \\
-        -p board_centre:=[0.45,0.0,0.0] [-p poses_file:=poses.yaml] [-p n:=12] \\
+    ros2 run moransac_ros calibrate_capture --ros-args -p out:=views \
+        -p board_centre:=[0.45,0.0,0.0] [-p poses_file:=poses.yaml] [-p n:=12] \
         [-p dry_run:=false] --params-file config/robot.yaml
 
 Topics: subscribes to the RealSense colour image and its camera_info (:class:`RgbdTopics`'
@@ -85,9 +87,9 @@ from moransac_ros.params import (
 from moransac_ros.qos import RELIABILITY, input_qos
 from moransac_ros.runner import run_node
 
-__all__ = ['CalibrateCaptureNode', 'calibrate_capture_specs', 'detector_image',
-           'intrinsics_from_camera_info', 'load_poses_file', 'main', 'robot_params_file',
-           'run']
+__all__ = ['CalibrateCaptureNode', 'CaptureInterruptedError', 'calibrate_capture_specs',
+           'detector_image', 'intrinsics_from_camera_info', 'load_poses_file', 'main',
+           'robot_params_file', 'run']
 
 NODE_NAME = 'calibrate_capture'
 SPIN_PERIOD_S = 0.05
@@ -176,6 +178,8 @@ def _robot_specs(setup: RobotSetup) -> list[ParamSpec]:
 
 def robot_params_file(argv: Sequence[str]) -> str | None:
     """
+    Return the last ``--params-file`` of ``argv``'s ``--ros-args`` that is a robot YAML.
+
     The last ``--params-file`` of ``argv``'s ``--ros-args`` that is a robot YAML (a ``/**``
     or ``grasp_planner`` section whose parameters hold ``dry_run`` or a robot group), or None.
     """
@@ -209,6 +213,8 @@ def _is_robot_yaml(values: object) -> bool:
 
 def load_poses_file(path: str | Path) -> np.ndarray:
     """
+    Load the (n, 6) TCP poses of a YAML poses file.
+
     The (n, 6) TCP poses of a YAML list (or of its ``poses:`` key); ConfigError (one line)
     when it is not 3 or more poses of 6 finite numbers.
     """
@@ -232,6 +238,8 @@ def load_poses_file(path: str | Path) -> np.ndarray:
 
 def detector_image(msg: Image) -> np.ndarray:
     """
+    Return the colour image as the board detector takes it.
+
     The colour image as the board detector takes it: (H, W, 3) uint8 BGR (rgb8, bgr8) or
     (H, W) grey (mono8); ConversionError for another encoding.
     """
@@ -246,6 +254,8 @@ def detector_image(msg: Image) -> np.ndarray:
 def intrinsics_from_camera_info(msg: CameraInfo, image_shape: tuple[int, ...],
                                 ) -> tuple[Intrinsics, str | None]:
     """
+    Return the :class:`Intrinsics` of a camera_info, and a note on ignored distortion.
+
     The :class:`Intrinsics` of a camera_info and the colour images' (H, W[, C]) shape, and a
     note when its distortion is ignored (a model OpenCV does not use).
 
@@ -289,7 +299,7 @@ class _Latest:
             self._changed.notify_all()
 
     def wait(self, after_s: float, timeout_s: float, stop: threading.Event) -> Any:
-        """The newest message that arrived after ``after_s``, or None after ``timeout_s``."""
+        """Return the newest message that arrived after ``after_s`` (None after ``timeout_s``)."""
         deadline = time.monotonic() + timeout_s
         with self._changed:
             while self._arrived_s <= after_s:
@@ -307,6 +317,8 @@ class CalibrateCaptureNode(Node):
 
     def __init__(self, robot_file: str | None = None, **node_options: Any) -> None:
         """
+        Create the node.
+
         ``robot_file``: the robot YAML found among the ``--params-file`` arguments (see
         :func:`robot_params_file`); ``node_options`` go to :class:`rclpy.node.Node`.
         """
@@ -513,6 +525,8 @@ class CalibrateCaptureNode(Node):
 
 def run(node: CalibrateCaptureNode) -> int:
     """
+    Run the capture on a worker thread while this thread spins the node.
+
     Run the capture on a worker thread while this thread spins the node; return the exit
     status. Ctrl-C and SIGTERM (in the main thread) stop the arm and end the capture.
     """

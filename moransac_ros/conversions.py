@@ -79,8 +79,10 @@ def stamp_to_ns(stamp: Time) -> int:
 
 
 def ns_to_stamp(stamp_ns: int) -> Time:
-    """The ``builtin_interfaces/Time`` of ``stamp_ns`` nanoseconds (the inverse of
-    :func:`stamp_to_ns`).
+    """
+    Return the ``builtin_interfaces/Time`` of ``stamp_ns`` nanoseconds.
+
+    The inverse of :func:`stamp_to_ns`.
     """
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
@@ -174,7 +176,7 @@ def depth_to_metres(msg: Image) -> np.ndarray:
 
 def camera_info_warnings(msg: CameraInfo) -> list[str]:
     """
-    What of ``msg`` the segmenter ignores, one line each (empty: nothing).
+    Return what of ``msg`` the segmenter ignores, one line each (empty: nothing).
 
     It back-projects with ``K`` alone, so non-zero distortion ``d`` (an unrectified image)
     and a projection ``P`` whose left 3x3 differs from ``K`` or that has a translation (a
@@ -363,6 +365,8 @@ def label_image(labels: np.ndarray, header: Header | None = None) -> Image:
 
 def rgbd_frame(color: Image, depth: Image, info: CameraInfo | None, name: str) -> Frame:
     """
+    Build a validated core Frame of paired colour and aligned depth images.
+
     Build a validated core Frame of paired colour and aligned depth images and their
     camera_info; ConversionError (or FrameError) names what is wrong.
     """

@@ -38,7 +38,7 @@ _PAGE_BYTES = os.sysconf('SC_PAGE_SIZE') if hasattr(os, 'sysconf') else 4096
 
 
 def rss_mb() -> float:
-    """This process's resident memory in MiB (Linux ``/proc``; 0 where unavailable)."""
+    """Return this process's resident memory in MiB (Linux ``/proc``; 0 where unavailable)."""
     try:
         with open('/proc/self/statm') as statm:
             return int(statm.read().split()[1]) * _PAGE_BYTES / 2**20
@@ -108,7 +108,7 @@ class PipelineStats:
 
     def snapshot(self, paired: int, segmented: int, dropped: int, malformed: int,
                  unpaired: int, pending_images: int, failed: int = 0) -> Snapshot:
-        """The figures now; the window restarts."""
+        """Return the figures now; the window restarts."""
         with self._lock:
             latencies = sorted(self._latencies)
             self._latencies.clear()

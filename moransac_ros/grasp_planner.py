@@ -1,4 +1,6 @@
 """
+Plan and run suction picks from plane clusters: the ``grasp_planner`` node.
+
 The ``grasp_planner`` node (``ros2 run moransac_ros grasp_planner``): plane clusters in, a
 suction pose out, and picks on a UR5 (or the simulated arm) on request.
 
@@ -141,7 +143,10 @@ RELEASE_RETRY_S = 2.0
 
 
 def grasp_planner_specs() -> list[ParamSpec]:
-    """Every parameter of the node; ``config/grasp_planner.yaml`` and ``config/robot.yaml``
+    """
+    Return every parameter of the node.
+
+    Every parameter of the node; ``config/grasp_planner.yaml`` and ``config/robot.yaml``
     mirror the defaults.
     """
     driver = [f.name for f in fields(RobotConfig) if f.name != 'dry_run']
@@ -161,7 +166,10 @@ def grasp_planner_specs() -> list[ParamSpec]:
 
 
 def setup_from_params(values: dict) -> RobotSetup:
-    """The :class:`RobotSetup` of the ``robot.*``, ``safety.*``, ``pick.*``, ``hand_eye.*``
+    """
+    Build the :class:`RobotSetup` of the robot parameters (ConfigError when invalid).
+
+    The :class:`RobotSetup` of the ``robot.*``, ``safety.*``, ``pick.*``, ``hand_eye.*``
     and ``dry_run`` parameters (ConfigError when invalid).
     """
     driver = dataclass_from_params('robot', RobotConfig, {**values,
@@ -305,6 +313,8 @@ class GraspPlannerNode(Node):
 
     def _connect(self) -> bool:
         """
+        Connect to the robot; log and carry on on failure.
+
         Connect (bounded by ``robot.connect_timeout_s``), afresh after an arm fault (a cleared
         protective stop leaves the control script stopped); log and carry on on failure.
         """
@@ -352,7 +362,10 @@ class GraspPlannerNode(Node):
             self._connect()
 
     def _arm_rested(self) -> None:
-        """After the arm moved: only clouds that arrive from now on (plus the segmentation's
+        """
+        Note that the arm moved and came to rest now.
+
+        After the arm moved: only clouds that arrive from now on (plus the segmentation's
         latency) were taken at rest.
         """
         self._rest_since_ns = time.monotonic_ns()
@@ -365,6 +378,8 @@ class GraspPlannerNode(Node):
 
     def _capture_pose(self, arrived_ns: int) -> tuple[np.ndarray | None, str]:
         """
+        Return the TCP pose a cloud that arrived at ``arrived_ns`` was captured at.
+
         The TCP pose a cloud that arrived at ``arrived_ns`` (this machine's monotonic clock)
         was captured at, as :meth:`_capture` judges it: ``(pose, '')``, or ``(None, why)``.
         """
@@ -381,6 +396,8 @@ class GraspPlannerNode(Node):
 
     def _capture(self) -> tuple[GraspSelection, np.ndarray] | None:
         """
+        Wait for the latest selection captured with the arm at rest at the observe pose.
+
         The latest selection captured with the arm at rest at the observe pose (moving there
         first when it is elsewhere, as after an abort), waiting for one; None when none
         arrives in time or the arm cannot get there.
@@ -479,7 +496,10 @@ class GraspPlannerNode(Node):
         self._publish_state('picking', f'cluster {attempt.cluster} at {where}: {result}')
 
     def _publish_plan(self, outcome: PickOutcome) -> None:
-        """The planned pick in the base frame: its target pose and its waypoints' markers
+        """
+        Publish the planned pick in the base frame.
+
+        The planned pick in the base frame: its target pose and its waypoints' markers
         (a plan refused before planning clears the last one's markers).
         """
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._frames.base_frame)
@@ -559,6 +579,8 @@ class GraspPlannerNode(Node):
 
     def _at_observe(self) -> bool:
         """
+        Put the arm at the observe pose if it is not there; False if it cannot.
+
         Put the arm at the observe pose if it is not there (not in a dry run, which never
         moves: there the capture pose is wherever the arm is); False, logged, if it cannot.
         """
@@ -624,6 +646,8 @@ class GraspPlannerNode(Node):
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response,
                  ) -> Trigger.Response:
         """
+        Stop the move in progress at once and end a ~/clear_table after it.
+
         Stop the move in progress at once (stopL; the pick's abort then releases suction
         over the table or where it stands) and end a ~/clear_table after it.
         """
@@ -642,6 +666,8 @@ class GraspPlannerNode(Node):
 
     def _start_tf(self, motion: MutuallyExclusiveCallbackGroup) -> None:
         """
+        Start publishing TF: ``/tf_static`` once and a ``/tf`` timer.
+
         ``/tf_static`` once (TCP to camera) and a ``/tf`` timer (base to TCP) in the motion
         group: a TCP read there never waits for a move (a backend serialises its calls, and
         ProcessRobot holds its lock for a whole move) and ``~/stop`` keeps its thread.
@@ -662,7 +688,11 @@ class GraspPlannerNode(Node):
                           callback_group=motion)
 
     def _publish_tcp_tf(self) -> None:
-        """Base to TCP from the TCP pose, while connected; a failed read is logged (throttled)."""
+        """
+        Publish base to TCP on ``/tf``.
+
+        Base to TCP from the TCP pose, while connected; a failed read is logged (throttled).
+        """
         if self._tf is None or not self._robot.is_connected:
             return
         try:
@@ -679,6 +709,8 @@ class GraspPlannerNode(Node):
 
     def close(self) -> None:
         """
+        Stop the arm, apply the held-object rule to suction, then disconnect.
+
         Stop the arm, apply the held-object rule to suction (see the module docstring; never
         in dry run), then disconnect.
         """
@@ -702,6 +734,8 @@ class GraspPlannerNode(Node):
 
     def _suction_on_shutdown(self) -> None:
         """
+        Apply the held-object rule to suction at shutdown.
+
         The held-object rule: suction off when nothing is held (no seal) or the TCP is at the
         place pose; else left on, with an error saying how to release it.
         """

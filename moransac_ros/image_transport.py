@@ -55,7 +55,7 @@ DEPTH_QUANTIZATION = 100.0
 
 
 def transport_topic(base: str, transport: str) -> str:
-    """The topic a ``transport`` publishes ``base`` on: ``base`` (raw) or ``base/transport``."""
+    """Return the topic a ``transport`` publishes ``base`` on: ``base`` or ``base/transport``."""
     return base if transport == 'raw' else f'{base.rstrip("/")}/{transport}'
 
 
@@ -106,7 +106,11 @@ def decode_compressed(msg: CompressedImage) -> Image:
 
 def encode_compressed(image: Image, file_format: str = 'jpeg',
                       jpeg_quality: int = 95) -> CompressedImage:
-    """The ``compressed`` message of an rgb8, bgr8 or mono8 Image, as image_transport writes."""
+    """
+    Encode the ``compressed`` message of an Image.
+
+    The ``compressed`` message of an rgb8, bgr8 or mono8 Image, as image_transport writes.
+    """
     if file_format not in ('jpeg', 'png'):
         raise ConversionError(f'file_format must be jpeg or png, got {file_format!r}')
     if image.encoding not in ('rgb8', 'bgr8', 'mono8'):
@@ -160,6 +164,8 @@ def encode_compressed_depth(image: Image, depth_max_m: float = DEPTH_MAX_M,
                             depth_quantization: float = DEPTH_QUANTIZATION,
                             png_level: int = 9) -> CompressedImage:
     """
+    Encode the ``compressedDepth`` message of a 16UC1 (mm) or 32FC1 (m) Image.
+
     The ``compressedDepth`` message of a 16UC1 (mm) or 32FC1 (m) Image, as the plugin writes.
 
     16UC1 beyond ``depth_max_m`` and 32FC1 at or beyond it (or NaN) become 0, no depth.

@@ -33,7 +33,7 @@ def _point(xyz: np.ndarray) -> Point:
 
 
 def pose_msg(position: np.ndarray, rotation: np.ndarray) -> Pose:
-    """A Pose at ``position`` (3,) with orientation ``rotation`` (3, 3)."""
+    """Build a Pose at ``position`` (3,) with orientation ``rotation`` (3, 3)."""
     x, y, z, w = rotation_to_quaternion(rotation)
     return Pose(position=_point(position),
                 orientation=Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))
@@ -74,7 +74,7 @@ def plane_markers(clusters: ClusterSet, header: Header) -> MarkerArray:
 
 
 def grasp_marker(target: GraspChoice, header: Header, length_m: float = 0.1) -> Marker:
-    """An arrow along the approach direction, ending at the suction point."""
+    """Build an arrow along the approach direction, ending at the suction point."""
     tip = target.point
     return Marker(header=header, ns='grasp', id=0, type=Marker.ARROW, action=Marker.ADD,
                   points=[_point(tip - length_m * target.approach), _point(tip)],
@@ -85,6 +85,8 @@ def grasp_marker(target: GraspChoice, header: Header, length_m: float = 0.1) -> 
 def waypoint_markers(waypoints: Sequence[tuple[str, np.ndarray]], header: Header, ok: bool = True,
                      lifetime_s: float = WAYPOINT_LIFETIME_S) -> MarkerArray:
     """
+    Build the markers of a planned pick's waypoints, after a DELETEALL.
+
     DELETEALL, then the waypoints of a planned pick: a sphere and a text label (the name)
     per waypoint and a line strip through them in order, all in ``header``'s frame (the base).
 

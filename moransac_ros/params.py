@@ -94,6 +94,8 @@ def specs_from_dataclass(
     fields: Iterable[str] | None = None,
 ) -> list[ParamSpec]:
     """
+    Return one :class:`ParamSpec` per field of the dataclass ``cls``.
+
     One :class:`ParamSpec` per field of the dataclass ``cls`` (or per name in ``fields``),
     named ``prefix.field``: its default, its docstring line, and the range and choices of its
     :class:`~moransac_core.config_checks.Limits`.
@@ -119,7 +121,7 @@ def specs_from_dataclass(
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The ParameterDescriptor of ``spec`` (description, range, read-only flag)."""
+    """Build the ParameterDescriptor of ``spec`` (description, range, read-only flag)."""
     text = spec.description
     if spec.choices:
         text += f' One of: {", ".join(spec.choices)}.'

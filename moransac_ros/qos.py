@@ -38,7 +38,10 @@ def output_qos(depth: int = 2) -> QoSProfile:
 
 
 def latched_qos(depth: int = 10) -> QoSProfile:
-    """A state: reliable, keep-last ``depth``, transient local, so that a subscriber that
+    """
+    Return the QoS of a state: reliable, keep-last ``depth``, transient local.
+
+    A state: reliable, keep-last ``depth``, transient local, so that a subscriber that
     joins late (``ros2 topic echo`` after a pick) still gets the latest.
     """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -47,7 +50,7 @@ def latched_qos(depth: int = 10) -> QoSProfile:
 
 
 def replay_qos(reliable: bool, transient_local: bool, depth: int = 10) -> QoSProfile:
-    """A replayed topic, as its recorded publisher offered it."""
+    """Return the QoS of a replayed topic, as its recorded publisher offered it."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,

@@ -44,7 +44,7 @@ GLOBAL_TOPICS = frozenset({'/tf', '/tf_static', '/clock', '/diagnostics', '/roso
 
 
 def publish_name(recorded: str) -> str:
-    """The name a recorded topic is replayed on: relative, except :data:`GLOBAL_TOPICS`."""
+    """Return the name a recorded topic is replayed on: relative, except :data:`GLOBAL_TOPICS`."""
     return recorded if recorded in GLOBAL_TOPICS else recorded.lstrip('/')
 
 
@@ -66,7 +66,7 @@ def replay_specs() -> list[ParamSpec]:
 
 
 def message_class(msgtype: str) -> Any:
-    """The Python class of ``pkg/msg/Name``; ConfigError when it is not installed."""
+    """Import the Python class of ``pkg/msg/Name``; ConfigError when it is not installed."""
     package, _, name = msgtype.replace('/msg/', '/').partition('/')
     if not (package.isidentifier() and name.isidentifier()):
         raise ConfigError(f'message type {msgtype!r} is not a pkg/msg/Name type name')

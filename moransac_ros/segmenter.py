@@ -190,6 +190,8 @@ class SegmenterNode(Node):
 
     def _make_segmenter(self) -> PlaneSegmenter:
         """
+        Build the segmenter the parameters name.
+
         The segmenter the parameters name (the learned methods with the node's merge
         thresholds, weights, device, runtime and precision); MethodUnavailableError /
         ConfigError when it cannot be built (unknown method, missing weights, bad merge
@@ -305,7 +307,7 @@ class SegmenterNode(Node):
                                throttle_duration_sec=LOG_PERIOD_S)
 
     def diagnostics(self) -> DiagnosticArray:
-        """The ``/diagnostics`` status now (its window restarts)."""
+        """Return the ``/diagnostics`` status now (its window restarts)."""
         c = self._counts
         snapshot = self._stats.snapshot(c['paired'], c['segmented'], self._slot.dropped,
                                         c['malformed'], self._pairer.unpaired,

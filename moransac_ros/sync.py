@@ -88,6 +88,8 @@ class StampPairer(Generic[A, B]):
 
 class LatestSlot(Generic[T]):
     """
+    A one-item mailbox.
+
     A one-item mailbox: :meth:`put` never blocks and replaces a waiting item (counted in
     :attr:`dropped`); :meth:`take` waits for the next item.
     """

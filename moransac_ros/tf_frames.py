@@ -45,7 +45,10 @@ def tf_qos() -> QoSProfile:
 
 
 def static_tf_qos() -> QoSProfile:
-    """``/tf_static``, as tf2_ros's StaticTransformBroadcaster offers it: reliable,
+    """
+    Return the QoS of ``/tf_static``, as tf2_ros's StaticTransformBroadcaster offers it.
+
+    ``/tf_static``, as tf2_ros's StaticTransformBroadcaster offers it: reliable,
     transient-local, depth 1 (a late listener still gets the last message).
     """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -79,6 +82,8 @@ def _quaternion(R: np.ndarray) -> Quaternion:
 
 def transform_msg(transform: FrameTransform, stamp: Time) -> TransformStamped:
     """
+    Build the TransformStamped of ``transform`` at ``stamp``.
+
     The TransformStamped of ``transform`` at ``stamp``: ``header.frame_id`` its parent,
     ``child_frame_id`` its child (ValueError when ``T`` is not a finite rigid transform).
     """
@@ -91,14 +96,14 @@ def transform_msg(transform: FrameTransform, stamp: Time) -> TransformStamped:
 
 
 def transform_from_msg(msg: TransformStamped) -> FrameTransform:
-    """The :class:`FrameTransform` of a TransformStamped (its quaternion normalised)."""
+    """Return the :class:`FrameTransform` of a TransformStamped (its quaternion normalised)."""
     t, q = msg.transform.translation, msg.transform.rotation
     T = translation_quaternion_to_matrix((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
     return FrameTransform(msg.header.frame_id, msg.child_frame_id, T)
 
 
 def pose_from_matrix(T: object) -> Pose:
-    """The Pose of a (4, 4) rigid transform (position and ``x, y, z, w`` orientation)."""
+    """Return the Pose of a (4, 4) rigid transform (position and ``x, y, z, w`` orientation)."""
     M = _rigid(T)
     x, y, z = M[:3, 3].tolist()
     pose = Pose()

@@ -14,6 +14,18 @@ from dataclasses import dataclass, field, fields
 
 from moransac_core.errors import ConfigError
 
+__all__ = [
+    'BaselineConfig',
+    'GcRansacConfig',
+    'IterativeConfig',
+    'MagsacConfig',
+    'MagsacPlusPlusConfig',
+    'O3dPatchesConfig',
+    'OpsConfig',
+    'RansacConfig',
+    'SearchConfig',
+]
+
 
 def _require(ok: bool, owner: object, name: str, rule: str) -> None:
     if not ok:

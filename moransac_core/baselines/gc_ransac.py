@@ -39,6 +39,15 @@ from moransac_core.geometry.ransac import (
     plane_residuals,
 )
 
+__all__ = [
+    'TRUNCATION_FACTOR',
+    'GcRansacSegmenter',
+    'final_least_squares',
+    'graph_cut_inliers',
+    'msac_scores',
+    'neighbour_edges',
+]
+
 TRUNCATION_FACTOR = 1.5
 """τ = 1.5 ε, as in the reference implementation."""
 

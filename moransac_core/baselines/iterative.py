@@ -28,7 +28,7 @@ nothing.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -39,6 +39,14 @@ from moransac_core.baselines.config import IterativeConfig
 from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd
 from moransac_core.inference.segmenter import Segmentation
+
+__all__ = [
+    'IterativePlaneSegmenter',
+    'PlaneFitter',
+    'connected_components_radius',
+    'empty_segmentation',
+    'iterative_segment',
+]
 
 PlaneFitter = Callable[[np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]]
 """
@@ -65,7 +73,7 @@ def connected_components_radius(xyz: np.ndarray, radius_m: float) -> np.ndarray:
     graph = coo_matrix(
         (np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
-    return labels
+    return cast(np.ndarray, labels)
 
 
 def iterative_segment(

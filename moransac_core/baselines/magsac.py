@@ -24,6 +24,8 @@ returned plane, whose inliers are the points closer than ``reference_threshold_m
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from moransac_core.baselines.config import MagsacConfig
@@ -36,6 +38,14 @@ from moransac_core.geometry.ransac import (
     plane_residuals,
     required_iterations,
 )
+
+__all__ = [
+    'MagsacSegmenter',
+    'marginalised_iterations',
+    'marginalised_quality',
+    'marginalised_quality_naive',
+    'sigma_consensus',
+]
 
 _EPS = np.finfo(np.float64).eps
 
@@ -57,7 +67,7 @@ def marginalised_quality(
     j = np.minimum(np.floor(u), partitions - 1).astype(np.int64)
     h2 = np.concatenate([[0.0], np.cumsum(1.0 / np.arange(1, partitions + 1) ** 2)])
     gain = (partitions - j) - u * u * (h2[partitions] - h2[j])
-    return partitions + np.where(possible, gain, 0.0).sum(axis=1)
+    return cast(np.ndarray, partitions + np.where(possible, gain, 0.0).sum(axis=1))
 
 
 def marginalised_quality_naive(
@@ -109,7 +119,7 @@ def sigma_consensus(
     positive = weight > _EPS
     if positive.sum() < 3:
         return INVALID_PLANE.copy()
-    return fit_planes_batched(sel[positive][None], weight[positive][None])[0]
+    return cast(np.ndarray, fit_planes_batched(sel[positive][None], weight[positive][None])[0])
 
 
 def marginalised_iterations(

@@ -26,6 +26,7 @@ returned plane; its inliers are the points closer than ``reference_threshold_m``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -38,6 +39,15 @@ from moransac_core.geometry.ransac import (
     is_valid_plane,
     plane_residuals,
 )
+
+__all__ = [
+    'LOOKUP_SIZE',
+    'MagsacPlusPlusKernel',
+    'MagsacPlusPlusSegmenter',
+    'loss_function',
+    'sigma_consensus_plus_plus',
+    'weight_function',
+]
 
 LOOKUP_SIZE = 4096
 """Entries of the look-up tables over ``x`` in ``[0, k² / 2]``."""
@@ -79,15 +89,15 @@ class MagsacPlusPlusKernel:
         scale = LOOKUP_SIZE / (self.x_max * 2.0 * self.sigma_max_m ** 2)
         position = np.minimum(np.square(residual, dtype=np.float64) * scale + 0.5,
                               LOOKUP_SIZE)
-        return position.astype(np.int64)
+        return cast(np.ndarray, position.astype(np.int64))
 
     def weights(self, residual: np.ndarray) -> np.ndarray:
         """σ-consensus++ weights of residuals (any shape)."""
-        return self.weight_table[self.index(residual)]
+        return cast(np.ndarray, self.weight_table[self.index(residual)])
 
     def losses(self, residual: np.ndarray) -> np.ndarray:
         """MAGSAC++ losses of residuals (any shape)."""
-        return self.loss_table[self.index(residual)]
+        return cast(np.ndarray, self.loss_table[self.index(residual)])
 
 
 def _gamma_terms(x: np.ndarray, dof: int, k: float) -> tuple[np.ndarray, float, np.ndarray]:
@@ -122,7 +132,7 @@ def loss_function(x: np.ndarray, dof: int, k: float, sigma_max_m: float) -> np.n
         sigma_max_m ** 2 / 2.0 * lower_b + squared / 4.0 * (upper - upper_k))
     b = (dof + 1) / 2.0
     outlier = sigma_max_m * 2.0 ** ((dof - 1) / 2.0) * gammainc(b, k * k / 2.0) * gamma(b)
-    return np.where(x < k * k / 2.0, inlier, outlier)
+    return cast(np.ndarray, np.where(x < k * k / 2.0, inlier, outlier))
 
 
 def sigma_consensus_plus_plus(

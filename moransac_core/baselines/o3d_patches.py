@@ -23,6 +23,8 @@ uniform interface.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from moransac_core.baselines.config import O3dPatchesConfig
@@ -33,13 +35,15 @@ from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
 from moransac_core.geometry.ransac import plane_residuals
 from moransac_core.inference.segmenter import Segmentation
 
+__all__ = ['O3dPatchesSegmenter', 'assign_to_patches', 'box_coordinates', 'refine_patch_plane']
+
 _MIN_POINTS_FOR_OPEN3D = 10
 """Open3D's patch detector needs a few neighbourhoods to work with."""
 
 
 def box_coordinates(xyz: np.ndarray, centre: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """Coordinates (N, 3) of points in a box frame: in-plane x, y and z along the normal."""
-    return (xyz - centre) @ rotation
+    return cast(np.ndarray, (xyz - centre) @ rotation)
 
 
 def refine_patch_plane(

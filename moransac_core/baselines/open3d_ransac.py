@@ -26,6 +26,8 @@ from moransac_core.geometry.planes import orient_towards_origin
 from moransac_core.geometry.ransac import plane_residuals
 from moransac_core.inference.segmenter import Segmentation
 
+__all__ = ['Open3dRansacSegmenter', 'import_open3d']
+
 
 def import_open3d() -> ModuleType:
     """Import Open3D or raise :class:`MethodUnavailableError` saying how to get it."""

@@ -19,6 +19,8 @@ Oriented Point Sampling (Sun and Mordohai, ICRA 2019) for multi-plane detection.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -28,6 +30,8 @@ from moransac_core.geometry.cloud import Cloud
 from moransac_core.geometry.planes import fit_plane_svd, orient_towards_origin
 from moransac_core.geometry.ransac import INVALID_PLANE, plane_residuals, required_iterations
 from moransac_core.inference.segmenter import Segmentation, relabel_compact
+
+__all__ = ['OpsSegmenter', 'local_pca_normals', 'merge_coplanar']
 
 _BATCH = 64
 """One-point hypotheses scored together."""
@@ -131,7 +135,7 @@ class OpsSegmenter:
         self, points: np.ndarray, normals: np.ndarray, plane: np.ndarray, cos_max: float,
     ) -> np.ndarray:
         close = plane_residuals(points, plane)[0] < self.config.distance_threshold_m
-        return close & (np.abs(normals @ plane[:3]) >= cos_max)
+        return cast(np.ndarray, close & (np.abs(normals @ plane[:3]) >= cos_max))
 
 
 def _one_point_iterations(inlier_ratio: float, cfg: OpsConfig) -> int:

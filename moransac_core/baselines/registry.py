@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import cast
 
 from moransac_core.baselines.config import (
     BaselineConfig,
@@ -22,6 +23,8 @@ from moransac_core.baselines.ops import OpsSegmenter
 from moransac_core.errors import ConfigError
 from moransac_core.inference.segmenter import PlaneSegmenter
 
+__all__ = ['BASELINE_METHODS', 'default_config', 'make_baseline']
+
 BASELINE_METHODS = ('ransac', 'gc-ransac', 'magsac', 'magsac++', 'ops', 'o3d-patches')
 """The names :func:`make_baseline` accepts, in the paper's order plus the two Open3D ones."""
 
@@ -37,7 +40,7 @@ _FACTORIES: dict[str, tuple[type, Callable[..., PlaneSegmenter]]] = {
 
 def default_config(name: str) -> BaselineConfig:
     """Return the default configuration of the baseline ``name``."""
-    return _entry(name)[0]()
+    return cast(BaselineConfig, _entry(name)[0]())
 
 
 def make_baseline(

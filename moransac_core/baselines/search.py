@@ -27,6 +27,8 @@ from moransac_core.geometry.ransac import (
     sample_minimal_sets,
 )
 
+__all__ = ['Candidate', 'RefineFn', 'ScoreFn', 'hypothesis_search', 'scoring_subset']
+
 
 @dataclass(frozen=True)
 class Candidate:

@@ -1,6 +1,7 @@
 """
-Hand-eye calibration of the wrist camera (``T_tcp_cam``) with a ChArUco board,
-``moransac calibrate``.
+Hand-eye calibration of the wrist camera (``T_tcp_cam``) with a ChArUco board.
+
+The ``moransac calibrate`` command.
 
 * :mod:`~moransac_core.calibration.charuco`: :class:`BoardSpec`, the printable board
   (:func:`write_board_image`), :func:`detect_board`, :func:`estimate_board_pose`.

@@ -1,6 +1,8 @@
 """
-Capturing calibration views with the arm: a spread of poses that look at the board, and the
-loop that moves through them and writes the views folder.
+Capturing calibration views with the arm.
+
+A spread of poses that look at the board, and the loop that moves through them and writes the
+views folder.
 
 :func:`calibration_poses` proposes TCP poses whose camera (through a nominal ``T_tcp_cam``,
 the shipped placeholder by default) looks at the board's centre from a ring of tilts, azimuths
@@ -16,6 +18,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -41,7 +44,7 @@ log = logging.getLogger(__name__)
 def look_at_pose(target_base: object, camera_base: object, roll_deg: float,
                  T_tcp_cam: np.ndarray) -> np.ndarray:
     """
-    The (6,) UR TCP pose whose camera sits at ``camera_base`` and looks at ``target_base``.
+    Return the (6,) UR TCP pose whose camera sits at ``camera_base``, looking at ``target_base``.
 
     Parameters
     ----------
@@ -148,8 +151,10 @@ def calibration_poses(board_centre_base: object, n: int = 12, *,
 def check_capture_plan(start_pose: object, poses: Sequence[object], safety: SafetyConfig,
                        speed_m_s: float, accel_m_s2: float) -> np.ndarray:
     """
-    Check every pose, every linear move (from ``start_pose`` through ``poses`` in order) and
-    the speed and acceleration; return the poses as an (n, 6) array.
+    Check the poses, the linear moves, the speed and acceleration; return an (n, 6) array.
+
+    Every pose and every linear move (from ``start_pose`` through ``poses`` in order) is checked;
+    the poses are returned as an (n, 6) array.
 
     Raises
     ------
@@ -216,7 +221,8 @@ def capture_views(robot: Robot, grab_image: Callable[[], np.ndarray], poses: Seq
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     recorded: list[tuple[str, np.ndarray]] = []
-    views_path = write_views(out, board, intrinsics, recorded)
+    views_path = write_views(out, board, intrinsics,
+                             cast('list[tuple[str, object]]', recorded))
     for i, target in enumerate(tqdm(targets, desc='calibration views', unit='view',
                                     disable=not progress)):
         robot.move_linear(target, speed_m_s, accel_m_s2)
@@ -230,6 +236,7 @@ def capture_views(robot: Robot, grab_image: Callable[[], np.ndarray], poses: Seq
         if not cv2.imwrite(str(out / name), image):
             raise ConfigError(f'{out / name}: cannot write the image')
         recorded.append((name, robot.tcp_pose()))
-        views_path = write_views(out, board, intrinsics, recorded)
+        views_path = write_views(out, board, intrinsics,
+                                 cast('list[tuple[str, object]]', recorded))
         log.info('view %d of %d at %s', i + 1, len(targets), np.round(recorded[-1][1], 4))
     return views_path

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -67,8 +67,10 @@ def require_cv2() -> Any:
 @dataclass(frozen=True)
 class BoardSpec:
     """
-    A ChArUco board: a chessboard of ``squares_x`` by ``squares_y`` squares with an ArUco
-    marker in each white square.
+    A ChArUco board.
+
+    A chessboard of ``squares_x`` by ``squares_y`` squares with an ArUco marker in each white
+    square.
 
     Attributes
     ----------
@@ -105,10 +107,10 @@ class BoardSpec:
     @classmethod
     def from_dict(cls, values: object, where: str = 'board') -> BoardSpec:
         """Build a board from a mapping of its fields (unknown keys are an error)."""
-        return build_dataclass(cls, values, where, prefix_config_errors=True)
+        return cast(BoardSpec, build_dataclass(cls, values, where, prefix_config_errors=True))
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as a plain mapping (for YAML and JSON)."""
+        """Return the fields as a plain mapping (for YAML and JSON)."""
         return asdict(self)
 
     @property
@@ -139,10 +141,10 @@ class BoardSpec:
         if not (is_int(corner_id) and 0 <= corner_id < self.corner_count):
             raise ConfigError(f'corner id {corner_id!r} is not on the board: ids run 0 to '
                               f'{self.corner_count - 1}')
-        return self.corners_m[corner_id]
+        return cast(np.ndarray, self.corners_m[corner_id])
 
     def cv_board(self) -> Any:
-        """The ``cv2.aruco.CharucoBoard`` of this description."""
+        """Return the ``cv2.aruco.CharucoBoard`` of this description."""
         cv2 = require_cv2()
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
         board = cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_m,
@@ -352,14 +354,16 @@ def project_points(T_cam_obj: np.ndarray, points: np.ndarray, K: np.ndarray,
     dist = np.zeros(5) if distortion is None else np.asarray(distortion, dtype=float)
     pixels, _ = cv2.projectPoints(np.asarray(points, dtype=float).reshape(-1, 1, 3), rvec,
                                   np.asarray(T_cam_obj[:3, 3], dtype=float), K, dist)
-    return pixels.reshape(-1, 2)
+    return cast(np.ndarray, pixels.reshape(-1, 2))
 
 
 def estimate_board_pose(detection: BoardDetection, spec: BoardSpec, K: np.ndarray,
                         distortion: np.ndarray | None = None) -> BoardPose:
     """
-    The board's pose from its corners: ``solvePnP`` (IPPE, for a plane) refined by
-    ``SOLVEPNP_ITERATIVE`` (Levenberg-Marquardt from that guess).
+    Estimate the board's pose from its corners.
+
+    ``solvePnP`` (IPPE, for a plane) refined by ``SOLVEPNP_ITERATIVE`` (Levenberg-Marquardt from
+    that guess).
 
     Parameters
     ----------

@@ -17,7 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -156,7 +156,7 @@ def _angle_deg(R: np.ndarray) -> float:
 def _chordal_mean(rotations: list[np.ndarray]) -> np.ndarray:
     U, _, Vt = np.linalg.svd(np.sum(rotations, axis=0))
     D = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(U @ Vt)))])
-    return U @ D @ Vt
+    return cast(np.ndarray, U @ D @ Vt)
 
 
 def rotation_diversity_warnings(T_base_tcps: list[np.ndarray], min_angle_deg: float = 15.0,
@@ -276,10 +276,10 @@ class MethodResult:
         from scipy.spatial.transform import Rotation
 
         q = Rotation.from_matrix(self.T_tcp_cam[:3, :3]).as_quat()
-        return -q if q[3] < 0 else q
+        return cast(np.ndarray, -q if q[3] < 0 else q)
 
     def to_dict(self) -> dict[str, Any]:
-        """The result as plain JSON-ready values."""
+        """Return the result as plain JSON-ready values."""
         out: dict[str, Any] = {'method': self.method, 'ok': self.ok, 'error': self.error}
         if not self.ok:
             return out
@@ -300,9 +300,11 @@ class MethodResult:
 
 def residual_warnings(result: MethodResult, large_mm: float = 2.0) -> list[str]:
     """
-    Warnings about a solution's residuals: views that stand out (over five times the median
-    and over 1 mm or 0.2 deg: a wrong TCP pose, a mis-detection, a moving board), and a large
-    median (over ``large_mm``: the intrinsics, ``square_m`` or the TCP definition are off).
+    Return warnings about a solution's residuals.
+
+    Views that stand out (over five times the median and over 1 mm or 0.2 deg: a wrong TCP pose,
+    a mis-detection, a moving board), and a large median (over ``large_mm``: the intrinsics,
+    ``square_m`` or the TCP definition are off).
     """
     if not result.ok:
         return []
@@ -349,7 +351,7 @@ class CalibrationResult:
         return self.methods[self.best]
 
     def to_dict(self) -> dict[str, Any]:
-        """The whole result as plain JSON-ready values."""
+        """Return the whole result as plain JSON-ready values."""
         return {'best': self.best, 'views': list(self.views),
                 'skipped': [{'name': n, 'problem': p} for n, p in self.skipped],
                 'warnings': list(self.warnings),

@@ -37,8 +37,9 @@ def _number(value: float, digits: int) -> str:
 
 def hand_eye_from_matrix(T_tcp_cam: np.ndarray) -> HandEye:
     """
-    The calibrated :class:`HandEye` of a (4, 4) ``T_tcp_cam``, rounded as the YAML stores it
-    (0.1 micrometre, 1e-9 of the quaternion, ``w >= 0``).
+    Return the calibrated :class:`HandEye` of a (4, 4) ``T_tcp_cam``, rounded as the YAML does.
+
+    The YAML stores it to 0.1 micrometre, 1e-9 of the quaternion, ``w >= 0``.
     """
     from scipy.spatial.transform import Rotation
 

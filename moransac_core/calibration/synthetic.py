@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -123,12 +124,13 @@ class SyntheticCell:
     @property
     def board_centre_base(self) -> np.ndarray:
         """(3,) the board's centre in the base frame."""
-        return self.T_base_board[:3, :3] @ self.board.centre_m + self.T_base_board[:3, 3]
+        return cast(np.ndarray,
+                    self.T_base_board[:3, :3] @ self.board.centre_m + self.T_base_board[:3, 3])
 
     def T_cam_board(self, tcp_pose: object) -> np.ndarray:  # noqa: N802
         """(4, 4) the board in the camera when the TCP is at the (6,) UR pose ``tcp_pose``."""
         T_base_cam = pose_to_matrix(tcp_pose) @ self.T_tcp_cam
-        return invert_transform(T_base_cam) @ self.T_base_board
+        return cast(np.ndarray, invert_transform(T_base_cam) @ self.T_base_board)
 
     def render(self, tcp_pose: object) -> np.ndarray:
         """(H, W, 3) uint8 BGR image the camera takes with the TCP at ``tcp_pose``."""
@@ -138,10 +140,11 @@ class SyntheticCell:
 
 def default_cell(seed: int = 0, board: BoardSpec | None = None) -> SyntheticCell:
     """
-    The cell of the tests and the demo: the default board flat on the table about
-    (0.45, 0.0, 0.0) m, turned 10 deg about the vertical, face up; a ``T_tcp_cam`` near the
-    shipped placeholder (7.5 cm to the side, 10 cm behind the cup tip) but a few millimetres
-    and degrees off it; the lab frames' intrinsics.
+    Return the cell of the tests and the demo.
+
+    The default board flat on the table about (0.45, 0.0, 0.0) m, turned 10 deg about the
+    vertical, face up; a ``T_tcp_cam`` near the shipped placeholder (7.5 cm to the side, 10 cm
+    behind the cup tip) but a few millimetres and degrees off it; the lab frames' intrinsics.
     """
     board = board if board is not None else BoardSpec()
     T_tcp_cam = np.eye(4)

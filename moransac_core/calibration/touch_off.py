@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def predict_corner_base(T_base_tcp: np.ndarray, T_tcp_cam: np.ndarray,
 
     """
     corner = np.append(board.corner_m(corner_id), 1.0)
-    return (T_base_tcp @ T_tcp_cam @ T_cam_board @ corner)[:3]
+    return cast(np.ndarray, (T_base_tcp @ T_tcp_cam @ T_cam_board @ corner)[:3])
 
 
 def predict_pixel_base(T_base_tcp: np.ndarray, T_tcp_cam: np.ndarray, K: np.ndarray,
@@ -81,7 +82,7 @@ def predict_pixel_base(T_base_tcp: np.ndarray, T_tcp_cam: np.ndarray, K: np.ndar
     """
     u, v = (float(x) for x in np.asarray(pixel, dtype=float).ravel()[:2])
     p_cam = float(depth_m) * (np.linalg.inv(K) @ np.array([u, v, 1.0]))
-    return (T_base_tcp @ T_tcp_cam @ np.append(p_cam, 1.0))[:3]
+    return cast(np.ndarray, (T_base_tcp @ T_tcp_cam @ np.append(p_cam, 1.0))[:3])
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,7 @@ def load_touch_off(path: str | Path) -> TouchOff:
         if not (isinstance(pixel, (list, tuple)) and len(pixel) == 2
                 and all(is_number(v) for v in pixel)):
             raise ConfigError(f'{path}: pixel must be 2 numbers [u, v], got {pixel!r}')
-        if not (is_number(depth) and depth > 0):
+        if not (is_number(depth) and cast(float, depth) > 0):
             raise ConfigError(f'{path}: depth_m must be a number > 0 with pixel, got {depth!r}')
         pixel = (float(pixel[0]), float(pixel[1]))
     threshold = values.get('threshold_mm')
@@ -202,7 +203,7 @@ class TouchOffResult:
     @property
     def delta_mm(self) -> np.ndarray:
         """(3,) touched minus predicted, base frame, millimetres."""
-        return (self.touched_base - self.predicted_base) * 1000
+        return cast(np.ndarray, (self.touched_base - self.predicted_base) * 1000)
 
 
 def run_touch_off(touch: TouchOff, T_tcp_cam: np.ndarray,

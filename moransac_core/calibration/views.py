@@ -125,7 +125,7 @@ class Intrinsics:
         return cls.from_dict(values, str(path))
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``camera_params.json`` mapping (``distortion`` only when there is some)."""
+        """Return the ``camera_params.json`` mapping (``distortion`` only when there is some)."""
         out: dict[str, Any] = {'img_width': self.width, 'img_height': self.height,
                                'fx': self.fx, 'fy': self.fy, 'x_offset': self.cx,
                                'y_offset': self.cy}
@@ -253,7 +253,7 @@ def _flow(values: list[float], digits: int) -> str:
 
 
 def _number(value: float, digits: int) -> str:
-    """A float YAML reads back as a float (``1e-07`` would be a string to PyYAML)."""
+    """Format a float that YAML reads back as a float (``1e-07`` would be a string to PyYAML)."""
     if not math.isfinite(value):
         raise ConfigError(f'cannot write the non-finite number {value!r}')
     text = f'{value:.{digits}f}'.rstrip('0')

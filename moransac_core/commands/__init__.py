@@ -31,5 +31,5 @@ COMMANDS: tuple[ModuleType, ...] = (synth, segment, evaluate, train, bench, gras
 
 
 def command(name: str) -> ModuleType:
-    """The module of sub-command ``name`` (``KeyError`` for an unknown one)."""
+    """Return the module of sub-command ``name`` (``KeyError`` for an unknown one)."""
     return {module.NAME: module for module in COMMANDS}[name]

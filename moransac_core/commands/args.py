@@ -12,6 +12,7 @@ import math
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, cast
 
 from moransac_core.errors import MethodUnavailableError
 from moransac_core.inference.frame import PipelineConfig
@@ -82,7 +83,7 @@ def float_triple(text: str) -> tuple[float, float, float]:
 
 
 def add_pipeline_options(parser: argparse.ArgumentParser) -> None:
-    """The frame pipeline's and the segmenters' options, shared by the frame commands."""
+    """Add the frame pipeline's and the segmenters' options, shared by the frame commands."""
     from moransac_core.geometry.cloud import NORMAL_METHODS
     from moransac_core.inference.config import RUNTIMES, MORansacConfig
     from moransac_core.inference.precision import PRECISIONS
@@ -107,7 +108,7 @@ def add_pipeline_options(parser: argparse.ArgumentParser) -> None:
 
 
 def pipeline_config(args: argparse.Namespace) -> PipelineConfig:
-    """The :class:`PipelineConfig` of :func:`add_pipeline_options`' arguments."""
+    """Return the :class:`PipelineConfig` of :func:`add_pipeline_options`' arguments."""
     return PipelineConfig(num_points=args.num_points, seed=args.sample_seed,
                           normals=args.normals)
 
@@ -117,7 +118,7 @@ _PRECISIONS_SHOWN: set[str] = set()
 
 def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
     """
-    The segmenter ``name`` with the command line's seed, weights, precision and runtime.
+    Build the segmenter ``name`` with the command line's seed, weights, precision and runtime.
 
     A learned method's network precision (``--precision auto`` resolves it by the CPU) is
     printed once on stderr unless ``--quiet``.
@@ -129,7 +130,8 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
     choice = getattr(segmenter, 'precision', None)
     if choice is not None and not args.quiet:
         line = (f'network precision {choice.precision} (--precision {choice.requested}): '
-                f'{choice.reason}; runtime {segmenter.runtime} (--runtime {args.runtime})')
+                f'{choice.reason}; runtime {cast(Any, segmenter).runtime} '
+                f'(--runtime {args.runtime})')
         if line not in _PRECISIONS_SHOWN:
             _PRECISIONS_SHOWN.add(line)
             print(line, file=sys.stderr)
@@ -138,7 +140,7 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
 
 def first_available(preference: Iterable[str], args: argparse.Namespace
                     ) -> tuple[str, PlaneSegmenter]:
-    """The first method of ``preference`` that can run; the last one's error propagates."""
+    """Return the first method of ``preference`` that can run; the last one's error propagates."""
     names = list(preference)
     for name in names[:-1]:
         try:

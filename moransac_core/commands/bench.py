@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from functools import partial
 from pathlib import Path
 
 from moransac_core.commands.args import (
@@ -122,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         sizes = _sizes(args, ['8192', '32768', '131072'])
         rows = [{'method': name, **row} for name in args.methods
                 for row in benchmarks.merge_scaling(frames[0], sizes,
-                                                    lambda name=name: make(name), args.repeats)]
+                                                    partial(make, name), args.repeats)]
     elif args.what == 'grasp':
         rows = benchmarks.grasp_times(frames, {name: make(name) for name in args.methods},
                                       config, args.repeats)

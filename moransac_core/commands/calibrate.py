@@ -55,7 +55,7 @@ def _add_board_options(parser: argparse.ArgumentParser) -> None:
 
 
 def board_spec_from_args(args: argparse.Namespace) -> BoardSpec:
-    """The board of ``--squares``, ``--square-mm``, ``--marker-mm``, ``--dictionary``."""
+    """Return the board of ``--squares``, ``--square-mm``, ``--marker-mm``, ``--dictionary``."""
     try:
         squares_x, squares_y = (int(v) for v in str(args.squares).lower().split('x'))
     except ValueError as error:
@@ -153,7 +153,9 @@ def _demo(args: argparse.Namespace) -> int:
     cell = default_cell(seed=args.seed)
     poses = calibration_poses(cell.board_centre_base, args.n)
     with SimRobot() as robot:
-        views = capture_views(robot, lambda: cell.render(robot.tcp_pose()), poses, args.out,
+        # capture_views' ``poses: Sequence[object]`` (calibration/capture.py) omits arrays.
+        views = capture_views(robot, lambda: cell.render(robot.tcp_pose()),
+                              poses, args.out,  # type: ignore[arg-type]
                               cell.board, cell.intrinsics, settle_s=0.5,
                               progress=not args.quiet)
     truth = hand_eye_from_matrix(cell.T_tcp_cam)

@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _demo_picks(frame: Frame, labels: np.ndarray, picture: np.ndarray
                 ) -> dict[str, dict[str, Any]]:
-    """The pick of each strategy, drawn on ``picture`` (a cup rim and a cross)."""
+    """Return the pick of each strategy, drawn on ``picture`` (a cup rim and a cross)."""
     from moransac_core.grasp import STRATEGIES, GraspConfig, select_grasp_in_frame
     from moransac_core.visualize import draw_pick
 

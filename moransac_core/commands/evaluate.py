@@ -64,7 +64,11 @@ def _frame_source(args: argparse.Namespace
 
 
 def run(args: argparse.Namespace) -> int:
-    """A markdown table per voxel size; JSON with per-frame numbers; exit 1 on frame errors."""
+    """
+    Print a markdown table per voxel size; write JSON with per-frame numbers.
+
+    Exit 1 on frame errors.
+    """
     from moransac_core.errors import ConfigError, MethodUnavailableError
     from moransac_core.evaluation.report import (
         evaluate_methods,

@@ -5,13 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from moransac_core.commands.args import non_negative_int, positive_int, split_list
 from moransac_core.errors import ConfigError
 from moransac_core.grasp_bench.normal_std import METHOD as NORMAL_STD_METHOD
 
-__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'HELP', 'MIX_CHOICES', 'NAME', 'NORMAL_STD',
-           'add_arguments', 'build_rows', 'mixes_to_run', 'run']
+if TYPE_CHECKING:
+    from moransac_core.grasp_bench.protocol import BenchRow
+
+__all__ = ['DEFAULT_METHODS', 'EXTRA_METHODS', 'GROUND_TRUTH', 'HELP', 'MIX_CHOICES', 'NAME',
+           'NORMAL_STD', 'add_arguments', 'build_rows', 'mixes_to_run', 'run']
 
 NAME = 'grasp-bench'
 HELP = 'simulated suction grasp benchmark (Tables II and III of the paper)'
@@ -33,7 +37,7 @@ MIX_CHOICES = ('standard', 'hard', 'both')
 
 
 def mixes_to_run(mix: str) -> tuple[str, ...]:
-    """The scene mixes that ``--mix mix`` plays, in the order their tables are printed."""
+    """Return the scene mixes that ``--mix mix`` plays, in the order their tables are printed."""
     if mix not in MIX_CHOICES:
         raise ConfigError(f'unknown mix {mix!r}; choose from {", ".join(MIX_CHOICES)}')
     return ('hard', 'standard') if mix == 'both' else (mix,)
@@ -99,7 +103,7 @@ def _check_names(methods: list[str], strategies: list[str]) -> None:
 
 
 def build_rows(methods: list[str], strategies: list[str], cup_radius_m: float,
-               num_points: int, seed: int = 0) -> list:
+               num_points: int, seed: int = 0) -> list[BenchRow]:
     """
     One ``BenchRow`` per method and strategy (one for the normal-STD baseline), in order.
 
@@ -121,7 +125,7 @@ def build_rows(methods: list[str], strategies: list[str], cup_radius_m: float,
     strategies = list(dict.fromkeys(strategies))
     _check_names(methods, strategies)
     pipeline = PipelineConfig(num_points=num_points, seed=seed)
-    rows = []
+    rows: list[BenchRow] = []
     for method in methods:
         if method == NORMAL_STD:
             rows.append(BenchRow(method, '', NormalStdPicker()))

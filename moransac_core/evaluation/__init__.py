@@ -10,3 +10,5 @@ Measuring the methods.
 * :mod:`~moransac_core.evaluation.benchmarks`: ``moransac bench``: stage times, merge scaling,
   real-frame quality, grasp selection time, network precision.
 """
+
+__all__: list[str] = []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -17,6 +18,18 @@ from moransac_core.evaluation.quality import cluster_quality
 from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
+
+__all__ = [
+    'PIPELINE_STAGES',
+    'REALSENSE_RESOLUTIONS',
+    'grasp_times',
+    'markdown',
+    'merge_scaling',
+    'precision_times',
+    'proxy_table',
+    'resolution_frames',
+    'stage_times',
+]
 
 PIPELINE_STAGES = ('cloud', 'segment', 'labels')
 """Stages of :func:`~moransac_core.inference.frame.segment_frame`: sampling with normals, the
@@ -60,8 +73,9 @@ the 16:9 modes, a D435's)."""
 
 def resolution_frames(resolution: str, count: int, seed: int = 13) -> list[Frame]:
     """
-    ``count`` synthetic frames (series ``seed``) rendered at ``resolution`` (``WxH``), the
-    principal point centred, focal length by :data:`REALSENSE_RESOLUTIONS` (or scaled from
+    Return ``count`` synthetic frames (series ``seed``) rendered at ``resolution`` (``WxH``).
+
+    The principal point centred, focal length by :data:`REALSENSE_RESOLUTIONS` (or scaled from
     640x480's for another size): the same scenes at every resolution.
     """
     from moransac_core.synthetic import SyntheticConfig
@@ -90,7 +104,7 @@ def precision_times(segmenter: PlaneSegmenter, sizes: Sequence[int],
         from moransac_core.errors import ConfigError
 
         raise ConfigError(f'{segmenter.name}: no network to time in fp32 and bf16')
-    choice = segmenter.precision
+    choice = cast(Any, segmenter).precision
     rows: list[dict[str, object]] = []
     for size in sizes:
         fed, fp32_s, bf16_s = segmenter.forward_seconds(size, repeats)
@@ -105,7 +119,7 @@ def precision_times(segmenter: PlaneSegmenter, sizes: Sequence[int],
 def merge_scaling(frame: Frame, sizes: Sequence[int], make: Callable[[], PlaneSegmenter],
                   repeats: int = 3) -> list[dict[str, float]]:
     """
-    The merge stage's median time on ``frame`` sampled to each of ``sizes`` points.
+    Return the merge stage's median time on ``frame`` sampled to each of ``sizes`` points.
 
     ``make`` builds the MO-RANSAC segmenter (any variant: its ``last_stage_seconds`` has a
     ``merge`` entry). Rows: ``points``, ``merge_ms``, ``total_segment_ms`` and
@@ -121,7 +135,7 @@ def merge_scaling(frame: Frame, sizes: Sequence[int], make: Callable[[], PlaneSe
             start = time.perf_counter()
             segmenter.segment(cloud)
             total.append(time.perf_counter() - start)
-            merge.append(segmenter.last_stage_seconds['merge'])
+            merge.append(cast(Any, segmenter).last_stage_seconds['merge'])
         rows.append({'points': len(cloud), 'merge_ms': _median_ms(merge),
                      'total_segment_ms': _median_ms(total),
                      'ms_per_kpoint': _median_ms(merge) / (len(cloud) / 1000)})
@@ -137,7 +151,7 @@ def proxy_table(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
     cluster's plane), ``coverage`` (share of valid pixels labelled), ``planes`` per frame,
     ``median_rms_mm`` and ``ms`` per frame.
     """
-    rows = []
+    rows: list[dict[str, float | str]] = []
     for name, segmenter in segmenters.items():
         scores, planes, seconds = [], [], []
         for frame in frames:
@@ -154,12 +168,14 @@ def proxy_table(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
 def grasp_times(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
                 pipeline: PipelineConfig, repeats: int = 3) -> list[dict[str, float | str]]:
     """
+    Time suction target selection on each method's labels.
+
     Suction target selection on each method's labels: median ms per frame for each strategy
     (segmentation not counted) and the share of frames with a target.
     """
     from moransac_core.grasp import STRATEGIES, GraspConfig, select_grasp_in_frame
 
-    rows = []
+    rows: list[dict[str, float | str]] = []
     for name, segmenter in segmenters.items():
         labelled = [(frame, segment_frame(frame, segmenter, pipeline).labels)
                     for frame in frames]
@@ -187,9 +203,12 @@ def _cell(value: object) -> str:
         f'{value:.3f}')
 
 
-def markdown(rows: Sequence[dict]) -> str:
-    """A markdown table of ``rows``: every key of any row, in order of appearance (``total``
-    and ``node`` last); '-' where a row has none (a baseline has no network stage).
+def markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """
+    Build a markdown table of ``rows``.
+
+    Every key of any row, in order of appearance (``total`` and ``node`` last); '-' where a
+    row has none (a baseline has no network stage).
     """
     if not rows:
         return ''

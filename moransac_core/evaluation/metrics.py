@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy import sparse
@@ -269,7 +270,7 @@ def _voxel_ids(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
         _, ids = np.unique(key, return_inverse=True)
     else:  # a cloud more than 2**21 voxels across: slower row-wise unique
         _, ids = np.unique(cell, axis=0, return_inverse=True)
-    return ids.reshape(-1).astype(np.int64)
+    return cast(np.ndarray, ids.reshape(-1).astype(np.int64))
 
 
 def _majority(voxel: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -314,7 +315,7 @@ def voxel_majority_labels(
     if not np.isfinite(xyz).all():
         raise ValueError('xyz contains NaN or infinite coordinates')
     single = isinstance(labels, np.ndarray) and labels.ndim == 1
-    rows = [labels] if single else list(labels)
+    rows: list[np.ndarray] = [cast(np.ndarray, labels)] if single else list(labels)
     if not rows:
         raise ValueError('labels is empty: pass (N,) labels or a list of them')
     rows = [_as_labels(row, f'labels[{k}]') for k, row in enumerate(rows)]

@@ -7,6 +7,8 @@ import numpy as np
 from moransac_core.inference.frame import FrameResult
 from moransac_core.io.frames import Frame
 
+__all__ = ['cluster_quality']
+
 
 def cluster_quality(frame: Frame, result: FrameResult) -> dict[str, float]:
     """

@@ -1,6 +1,4 @@
-"""
-Scoring segmenters against ground-truth plane labels over a series of frames.
-"""
+"""Scoring segmenters against ground-truth plane labels over a series of frames."""
 
 from __future__ import annotations
 
@@ -8,6 +6,7 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -16,6 +15,18 @@ from moransac_core.evaluation.metrics import evaluate_labels
 from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
+
+__all__ = [
+    'METRICS',
+    'OBJECT_METRIC',
+    'OBJECT_METRIC_NOTE',
+    'EvalReport',
+    'evaluate_methods',
+    'include_report',
+    'markdown_table',
+    'plot_voxel_sweep',
+    'report_from_json',
+]
 
 METRICS = ('voi', 'ri', 'sc')
 OBJECT_METRIC = 'object_purity_err'
@@ -60,8 +71,8 @@ class EvalReport:
         out['ms_per_frame'] = float(np.median(times) * 1e3) if times else float('nan')
         return out
 
-    def to_json(self) -> dict:
-        """A JSON-serialisable view: summaries per voxel and all per-frame numbers."""
+    def to_json(self) -> dict[str, Any]:
+        """Return a JSON-serialisable view: summaries per voxel and all per-frame numbers."""
         return {
             'frames': self.frames,
             'errors': self.errors,
@@ -78,7 +89,7 @@ def _json_summary(summary: dict[str, float]) -> dict[str, float | None]:
     """``summary`` with a missing object purity error as null (JSON has no NaN)."""
     if np.isnan(summary[OBJECT_METRIC]):
         return {**summary, OBJECT_METRIC: None}
-    return summary
+    return cast(dict[str, float | None], summary)
 
 
 def evaluate_methods(
@@ -133,7 +144,7 @@ def _report_error(report: EvalReport, message: str) -> None:
     print(message, file=sys.stderr)
 
 
-def report_from_json(data: dict) -> EvalReport:
+def report_from_json(data: dict[str, Any]) -> EvalReport:
     """
     Rebuild an :class:`EvalReport` from :meth:`EvalReport.to_json` output.
 

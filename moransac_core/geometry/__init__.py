@@ -1,4 +1,6 @@
 """
+Geometry of RGB-D frames and point clouds.
+
 Clouds from RGB-D images, normals, sampling, planes, per-cluster geometry, label
 back-projection and rigid transforms.
 """

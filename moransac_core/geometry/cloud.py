@@ -8,12 +8,29 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from moransac_core.jit import kernel
+
+__all__ = [
+    'GRID_DEPTH_TOLERANCE_M',
+    'NORMAL_METHODS',
+    'Cloud',
+    'DepthImage',
+    'backproject',
+    'estimate_normals',
+    'labels_to_image',
+    'labels_to_image_grid',
+    'nearest_sample_pixel',
+    'rgbd_to_cloud',
+    'sample_cloud',
+    'valid_depth_mask',
+    'valid_pixels',
+    'valid_points',
+]
 
 
 @dataclass(frozen=True)
@@ -74,11 +91,15 @@ class Cloud:
 
 def valid_depth_mask(depth_m: np.ndarray) -> np.ndarray:
     """Return the (H, W) mask of usable depth: finite and strictly positive."""
-    return np.isfinite(depth_m) & (depth_m > 0)
+    return cast(np.ndarray, np.isfinite(depth_m) & (depth_m > 0))
 
 
 def valid_pixels(depth_m: np.ndarray) -> np.ndarray:
-    """The flat indices ``v * W + u`` (N,) int64, ascending, of the valid pixels of ``depth_m``."""
+    """
+    Return the flat indices of the valid pixels of ``depth_m``.
+
+    The flat indices ``v * W + u`` (N,) int64, ascending, of the valid pixels of ``depth_m``.
+    """
     return np.flatnonzero(valid_depth_mask(depth_m).reshape(-1))
 
 
@@ -213,6 +234,8 @@ def labels_to_image_grid(
     valid_points: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """
+    Give every valid pixel a sample's label like :func:`labels_to_image`, via the image grid.
+
     :func:`labels_to_image` through the image grid: every valid pixel takes the label of the
     sample nearest to it *in the image* (a Euclidean distance transform of the sample
     pixels), when that sample's depth is within ``tolerance_m`` of the pixel's; the pixels
@@ -255,6 +278,8 @@ def labels_to_image_grid(
 
 def nearest_sample_pixel(is_sample: np.ndarray) -> np.ndarray:
     """
+    Return, for every pixel, the flat index of the nearest True pixel of ``is_sample``.
+
     The flat index ``v * W + u`` (H, W) int64 of the nearest True pixel of ``is_sample``
     (H, W) bool, at least one True, in Euclidean image distance (among equally near ones,
     any). Compiled (the separable exact transform of Felzenszwalb and Huttenlocher: a pass
@@ -266,14 +291,14 @@ def nearest_sample_pixel(is_sample: np.ndarray) -> np.ndarray:
         from scipy.ndimage import distance_transform_edt
 
         _, (near_v, near_u) = distance_transform_edt(~is_sample, return_indices=True)
-        return near_v * is_sample.shape[1] + near_u
+        return cast(np.ndarray, near_v * is_sample.shape[1] + near_u)
     out = np.empty(is_sample.shape, np.int64)
     compiled(np.ascontiguousarray(is_sample), out)
     return out
 
 
 def _build_feature_transform(numba: Any) -> Callable[..., None]:
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def feature_transform(is_sample: np.ndarray,
                           out: np.ndarray) -> None:  # pragma: no cover - compiled
         height, width = is_sample.shape
@@ -321,4 +346,4 @@ def _build_feature_transform(numba: Any) -> Callable[..., None]:
                     j += 1
                 out[v, u] = row[v, site[j]] * width + site[j]
 
-    return feature_transform
+    return cast(Callable[..., None], feature_transform)

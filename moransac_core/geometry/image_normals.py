@@ -30,7 +30,7 @@ it the reference runs, about 15x slower: some 600 ms for 32768 samples on 2 core
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -89,6 +89,8 @@ def image_normals_reference(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.
                             window_px: int = NORMALS_WINDOW_PX,
                             stride_px: int = NORMALS_STRIDE_PX) -> np.ndarray:
     """
+    Compute the samples' unit normals in numpy: the reference of :func:`image_normals`.
+
     Unit normals (n, 3) float32 of the samples at ``pixel_index`` (n,) of ``depth_m`` (H, W)
     metres through ``K`` (3, 3): numpy over the window's offsets, ``np.linalg.eigh`` per
     sample. The reference of :func:`image_normals`.
@@ -122,9 +124,13 @@ def image_normals_reference(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.
 
 
 def _build(numba: Any) -> Callable[..., None]:
-    """The compiled twin of :func:`image_normals_reference` (:func:`moransac_core.jit.kernel`)."""
+    """
+    Build the compiled twin of :func:`image_normals_reference`.
 
-    @numba.njit(cache=True)
+    The compiled twin of :func:`image_normals_reference` (:func:`moransac_core.jit.kernel`).
+    """
+
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def normals_kernel(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
                        pixels: np.ndarray, offsets: np.ndarray, window_px: int,
                        out: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -200,13 +206,15 @@ def _build(numba: Any) -> Callable[..., None]:
                 nx, ny, nz = -nx, -ny, -nz
             out[s, 0], out[s, 1], out[s, 2] = nx, ny, nz
 
-    return normals_kernel
+    return cast(Callable[..., None], normals_kernel)
 
 
 def image_normals(depth_m: np.ndarray, K: np.ndarray, pixel_index: np.ndarray,
                   window_px: int = NORMALS_WINDOW_PX,
                   stride_px: int = NORMALS_STRIDE_PX) -> np.ndarray:
     """
+    Compute the unit normals, facing the camera, of the samples at ``pixel_index``.
+
     Unit normals (n, 3) float32, facing the camera, of the samples at ``pixel_index`` (n,)
     (flat ``v * W + u``, valid depth) of ``depth_m`` (H, W) metres through ``K`` (3, 3).
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     'DEGENERATE_RATIO',
@@ -55,11 +58,13 @@ def point_plane_distance(
 ) -> np.ndarray:
     """Distance (N,) of (N, 3) points to one plane (4,); absolute unless ``signed``."""
     d = np.asarray(points, dtype=np.float64) @ np.asarray(plane[:3]) + plane[3]
-    return d if signed else np.abs(d)
+    return cast(np.ndarray, d if signed else np.abs(d))
 
 
 def is_degenerate(eigenvalues: np.ndarray) -> np.ndarray:
     """
+    Tell whether point sets with covariance ``eigenvalues`` are collinear (or a point).
+
     Whether point sets with covariance ``eigenvalues`` (..., 3), ascending, are collinear (or
     a single point): their second-smallest eigenvalue is at most :data:`DEGENERATE_RATIO` of
     the largest, so no plane through them is defined.
@@ -71,6 +76,8 @@ def is_degenerate(eigenvalues: np.ndarray) -> np.ndarray:
 def label_moments(xyz: np.ndarray, labels: np.ndarray, count: int
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
+    Compute per-label point moments: counts, centroids and covariances.
+
     Per-label point moments: ``(counts (count,), centroids (count, 3), covariances (count,
     3, 3))`` of the points ``xyz`` (N, 3) of each label in [0, count) (negative labels
     ignored; an empty label has a zero centroid and covariance).
@@ -90,7 +97,8 @@ def label_moments(xyz: np.ndarray, labels: np.ndarray, count: int
     label = labels[inside]
     counts = np.bincount(label, minlength=count).astype(np.int64)
     n = np.maximum(counts, 1).astype(np.float64)
-    mean = np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1)
+    mean = cast(npt.NDArray[np.float64],
+                np.stack([np.bincount(label, centred[:, i], count) for i in range(3)], axis=1))
     mean /= n[:, None]
     for i in range(3):
         for j in range(i, 3):
@@ -104,6 +112,8 @@ def label_moments(xyz: np.ndarray, labels: np.ndarray, count: int
 def planes_from_moments(centroids: np.ndarray, covariances: np.ndarray,
                         counts: np.ndarray) -> np.ndarray:
     """
+    Fit the least-squares planes of point sets given by their moments.
+
     The least-squares planes (K, 4) of point sets given by their ``centroids`` (K, 3),
     ``covariances`` (K, 3, 3) and point ``counts`` (K,): the normal is the direction of
     least variance, facing the origin; sets of fewer than three points or collinear ones

@@ -14,6 +14,7 @@ them. Randomness comes only from the ``numpy.random.Generator`` passed in.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
@@ -24,6 +25,24 @@ from moransac_core.geometry.planes import (
     planes_from_moments,
 )
 
+__all__ = [
+    'INVALID_PLANE',
+    'fit_planes_batched',
+    'fit_planes_batched_naive',
+    'is_valid_plane',
+    'plane_from_three_points',
+    'plane_from_three_points_naive',
+    'plane_residuals',
+    'plane_residuals_naive',
+    'ransac_plane',
+    'ransac_plane_naive',
+    'ransac_planes_batched',
+    'ransac_planes_batched_naive',
+    'required_iterations',
+    'sample_minimal_sets',
+    'sample_minimal_sets_batched',
+]
+
 _DEGENERATE_NORM = 1e-12
 """Cross products shorter than this (square metres) mean a degenerate sample."""
 
@@ -33,7 +52,7 @@ _MAX_CHUNK_ELEMENTS = 1 << 22
 
 def is_valid_plane(planes: np.ndarray) -> np.ndarray:
     """Return the (...,) mask of planes (..., 4) that are not :data:`INVALID_PLANE`."""
-    return np.isfinite(np.asarray(planes)[..., 3])
+    return cast(np.ndarray, np.isfinite(np.asarray(planes)[..., 3]))
 
 
 def required_iterations(
@@ -65,8 +84,8 @@ def sample_minimal_sets(
     Each set is uniform over the subsets of that size (order is random too). Returns
     (num_samples, sample_size) int64.
     """
-    return sample_minimal_sets_batched(
-        rng, np.array([num_points]), num_samples, sample_size)[0]
+    return cast(np.ndarray, sample_minimal_sets_batched(
+        rng, np.array([num_points]), num_samples, sample_size)[0])
 
 
 def sample_minimal_sets_batched(
@@ -148,7 +167,7 @@ def plane_residuals(points: np.ndarray, planes: np.ndarray) -> np.ndarray:
     planes = np.asarray(planes, dtype=dtype).reshape(-1, 4)
     residual = np.einsum('hk,nk->hn', planes[:, :3], points.astype(dtype, copy=False))
     residual += planes[:, 3:]
-    return np.abs(residual, out=residual)
+    return cast(np.ndarray, np.abs(residual, out=residual))
 
 
 def plane_residuals_naive(points: np.ndarray, planes: np.ndarray) -> np.ndarray:
@@ -383,7 +402,7 @@ def _finish_batched(
     """Batched :func:`_finish`: inliers, one weighted refit, inliers again."""
     def inliers_of(p: np.ndarray) -> np.ndarray:
         residual = np.abs(np.einsum('bk,bpk->bp', p[:, :3], points) + p[:, 3:])
-        return (residual < threshold_m) & valid
+        return cast(np.ndarray, (residual < threshold_m) & valid)
 
     inliers = inliers_of(planes)
     if refine:

@@ -14,6 +14,7 @@ zero and near 180 degrees, where a textbook formula divides by ``sin(angle)``;
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
@@ -63,7 +64,7 @@ def rotvec_to_matrix(rotvec: object) -> np.ndarray:
         a, b = 1.0 - theta**2 / 6.0, 0.5 - theta**2 / 24.0
     else:
         a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta**2
-    return np.eye(3) + a * K + b * (K @ K)
+    return cast(np.ndarray, np.eye(3) + a * K + b * (K @ K))
 
 
 def rotvec_to_matrix_naive(rotvec: object, terms: int = 40) -> np.ndarray:
@@ -100,7 +101,7 @@ def matrix_to_rotvec(rotation: object) -> np.ndarray:
     axis = column / np.linalg.norm(column)
     if axis @ v < 0:
         axis = -axis
-    return axis * theta
+    return cast(np.ndarray, axis * theta)
 
 
 def pose_to_matrix(pose: object) -> np.ndarray:
@@ -143,7 +144,7 @@ def transform_points(transform: object, points: object) -> np.ndarray:
     """Map (N, 3) or (3,) points through a (4, 4) transform."""
     T = np.asarray(transform, dtype=float)
     p = np.asarray(points, dtype=float)
-    return p @ T[:3, :3].T + T[:3, 3]
+    return cast(np.ndarray, p @ T[:3, :3].T + T[:3, 3])
 
 
 def quaternion_to_matrix(quaternion_xyzw: object) -> np.ndarray:

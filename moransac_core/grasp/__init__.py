@@ -1,6 +1,7 @@
 """
-Suction grasp targets from plane clusters (their geometry:
-:func:`moransac_core.geometry.clusters.summarize_clusters`).
+Suction grasp targets from plane clusters.
+
+The clusters' geometry comes from :func:`moransac_core.geometry.clusters.summarize_clusters`.
 
 * :mod:`~moransac_core.grasp.config`: :class:`GraspConfig`, the strategy (``STRATEGIES``),
   the cup and the scoring weights.

@@ -70,7 +70,7 @@ class GraspCandidates:
         return -self.approach
 
     def take(self, index: np.ndarray | slice) -> GraspCandidates:
-        """The candidates at ``index`` (an index array, boolean mask or slice)."""
+        """Return the candidates at ``index`` (an index array, boolean mask or slice)."""
         return GraspCandidates(self.score[index], self.point[index], self.approach[index],
                                self.cluster[index])
 

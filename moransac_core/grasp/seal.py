@@ -1,6 +1,7 @@
 """
-Where a suction cup seals on one plane cluster: clearance from the cluster's edge and
-flatness under the cup.
+Where a suction cup seals on one plane cluster.
+
+The seal depends on clearance from the cluster's edge and flatness under the cup.
 
 The cluster's points are projected onto its plane and rasterised at about their own spacing;
 the distance transform of that occupancy grid is each cell's distance to the nearest point-free
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy import ndimage
@@ -120,23 +122,26 @@ def _rim_step(offset: np.ndarray, residual: np.ndarray, radius: float) -> float:
 def _plane_coordinates(points: np.ndarray, centroid: np.ndarray,
                        rotation: np.ndarray) -> np.ndarray:
     """
-    In-plane coordinates of ``points`` (N, 3) seen from the camera at the origin, each moved
-    along its viewing ray onto the cluster's plane: depth noise and quantisation move points
-    along their rays, so this puts them back on the even pixel grid (quantised depth would
-    otherwise pile them in rows of equal depth with empty strips between).
+    Return the in-plane coordinates of ``points`` (N, 3) seen from the camera at the origin.
+
+    Each point is moved along its viewing ray onto the cluster's plane: depth noise and
+    quantisation move points along their rays, so this puts them back on the even pixel grid
+    (quantised depth would otherwise pile them in rows of equal depth with empty strips
+    between).
     """
     normal = rotation[:, 2]
     along = points @ normal
     safe = np.abs(along) > 1e-9 * np.linalg.norm(points, axis=1)
     scale = np.where(safe, (centroid @ normal) / np.where(safe, along, 1.0), 1.0)
-    return (points * scale[:, None] - centroid) @ rotation[:, :2]
+    return cast(np.ndarray, (points * scale[:, None] - centroid) @ rotation[:, :2])
 
 
 def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
               config: GraspConfig) -> CupSpots:
     """
-    Cup spots on a cluster of ``points`` (N, 3, camera frame) with plane frame ``rotation``
-    (columns ``a1, a2, n``) through ``centroid``; see the module docstring.
+    Find cup spots on a cluster of ``points`` (N, 3, camera frame); see the module docstring.
+
+    The cluster has plane frame ``rotation`` (columns ``a1, a2, n``) through ``centroid``.
     """
     radius = config.cup_radius_m
     uv = _plane_coordinates(points, centroid, rotation)
@@ -174,8 +179,8 @@ def cup_spots(points: np.ndarray, centroid: np.ndarray, rotation: np.ndarray,
         kept.append((mean, normal, float(clearance[tuple(cell_index)]), rms))
     if not kept:
         return _none(last_problem)
-    point, normal, spot_clearance, rms = (np.array(v) for v in zip(*kept, strict=True))
-    return CupSpots(point.reshape(-1, 3), normal.reshape(-1, 3), spot_clearance, rms)
+    point, normal, spot_clearance, spot_rms = (np.array(v) for v in zip(*kept, strict=True))
+    return CupSpots(point.reshape(-1, 3), normal.reshape(-1, 3), spot_clearance, spot_rms)
 
 
 def clearance_score(clearance_m: np.ndarray, config: GraspConfig) -> np.ndarray:
@@ -186,7 +191,7 @@ def clearance_score(clearance_m: np.ndarray, config: GraspConfig) -> np.ndarray:
 
 def tilt_cos(normals: np.ndarray, table_normal: np.ndarray) -> np.ndarray:
     """``|cos|`` of the angle between each normal and the table's."""
-    return np.abs(normals @ table_normal)
+    return cast(np.ndarray, np.abs(normals @ table_normal))
 
 
 def max_tilt_cos(config: GraspConfig) -> float:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -101,7 +102,7 @@ def _fmt_mm(value_m: float) -> str:
 def _above_table(points: np.ndarray, clusters: ClusterSet, table: int) -> np.ndarray:
     """Signed distance of ``points`` (..., 3) above the table cluster's plane."""
     plane = clusters.planes[table]
-    return points @ plane[:3] + plane[3]
+    return cast(np.ndarray, points @ plane[:3] + plane[3])
 
 
 def _eligible(clusters: ClusterSet, table: int, config: GraspConfig,
@@ -152,8 +153,9 @@ class _TableHull:
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(K,) whether each of ``points`` (K, 3) lies over the table."""
         uv = (np.atleast_2d(points) - self.centroid) @ self.axes
-        return np.all(uv @ self.equations[:, :2].T + self.equations[:, 2] <= _HULL_MARGIN_M,
-                      axis=1)
+        return cast(np.ndarray,
+                    np.all(uv @ self.equations[:, :2].T + self.equations[:, 2] <= _HULL_MARGIN_M,
+                           axis=1))
 
 
 def _centroid_candidates(clusters: ClusterSet, keep: list[int],
@@ -254,7 +256,8 @@ def select_grasp_in_frame(frame: Frame, labels: np.ndarray,
                           valid_points: tuple[np.ndarray, np.ndarray] | None = None,
                           ) -> GraspSelection:
     """
-    :func:`select_grasp` on the valid pixels of ``frame`` with per-pixel ``labels`` (H, W);
+    Run :func:`select_grasp` on the valid pixels of ``frame`` with per-pixel ``labels`` (H, W).
+
     ``valid_points`` (flat indices, points) of those pixels when the caller has them
     (``FrameResult.valid_points``), else they are back-projected here.
     """

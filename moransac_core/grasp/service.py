@@ -1,6 +1,7 @@
 """
-Suction targets for frame files, one at a time or as a JSON-lines service
-(``moransac grasp FRAME.npz`` and ``moransac grasp --serve``).
+Suction targets for frame files, one at a time or as a JSON-lines service.
+
+The two forms: ``moransac grasp FRAME.npz`` and ``moransac grasp --serve``.
 
 A request is a JSON object ``{"frame": "<path to a frame .npz>"}`` on one line; the answer is
 one line, ``{"ok": true, "point": [x, y, z], "normal": [nx, ny, nz], "cluster": k, ...}`` in
@@ -65,7 +66,7 @@ class GraspService:
                                         precision=precision)
 
     def grasp_frame(self, frame: Frame) -> dict[str, Any]:
-        """The answer for one loaded frame."""
+        """Return the answer for one loaded frame."""
         if self.segmenter is None:
             return self._normal_std(frame)
         start = time.perf_counter()
@@ -103,7 +104,7 @@ class GraspService:
                 'seconds': seconds}
 
     def grasp_path(self, path: str | Path) -> dict[str, Any]:
-        """The answer for a frame file; a file that cannot be read gets ``ok: false``."""
+        """Return the answer for a frame file; a file that cannot be read gets ``ok: false``."""
         try:
             frame = load_frame(path)
         except MoransacError as exc:
@@ -111,7 +112,7 @@ class GraspService:
         return self.grasp_frame(frame)
 
     def answer(self, line: str) -> dict[str, Any]:
-        """The answer to one request line."""
+        """Return the answer to one request line."""
         try:
             request = json.loads(line)
         except json.JSONDecodeError as exc:
@@ -121,7 +122,7 @@ class GraspService:
         return self.grasp_path(request['frame'])
 
 
-def serve(service: GraspService, lines: Iterable[str], write: Callable[[str], None]) -> int:
+def serve(service: GraspService, lines: Iterable[str], write: Callable[[str], object]) -> int:
     """
     Answer every non-blank line of ``lines`` with one JSON line through ``write``.
 

@@ -1,5 +1,7 @@
 """
-The seal judge: does a suction cup pressed at a point along an approach seal, by ground truth?
+The seal judge.
+
+Does a suction cup pressed at a point along an approach seal, by ground truth?
 
 The cup is a ring of radius ``radius_m`` whose axis is the approach direction (into the
 surface). Rays are cast in the world, over the scene's exact meshes (the renderer's geometry),
@@ -41,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 
@@ -157,7 +160,8 @@ class SealJudge:
 
         g = self._geometry
         rays = np.concatenate([origins, np.broadcast_to(direction, origins.shape)], axis=1)
-        out = g.raycaster.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
+        raycaster = cast(Any, g.raycaster)
+        out = raycaster.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))  # type: ignore[call-overload]
         t_hit = out['t_hit'].numpy().astype(np.float64)
         hit = np.isfinite(t_hit)
         tri = np.where(hit, out['primitive_ids'].numpy(), g.n_triangles).astype(np.int64)

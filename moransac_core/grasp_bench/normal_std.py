@@ -1,6 +1,7 @@
 """
-SuctionNet-1Billion's training-free "normal STD" baseline, as the ``suctionnet-normal-std``
-picker of the grasp benchmark.
+SuctionNet-1Billion's training-free "normal STD" baseline.
+
+It is the ``suctionnet-normal-std`` picker of the grasp benchmark.
 
 What the released baseline (graspnet/suctionnet-baseline, ``normal_std/policy.py`` and
 ``inference.py``) does, and what is done here:
@@ -32,14 +33,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from moransac_core.config_checks import fail, is_int
 from moransac_core.io.frames import Frame
 
-__all__ = ['METHOD', 'REFERENCE_FX_PX', 'REGIONS', 'NormalStdConfig', 'NormalStdPick',
-           'NormalStdResult', 'normal_std_scores', 'pick_normal_std']
+__all__ = [
+    'METHOD', 'REFERENCE_FX_PX', 'REGIONS', 'NormalStdConfig', 'NormalStdPick', 'NormalStdResult',
+    'normal_std_scores', 'organised_points', 'pick_normal_std', 'window_normals',
+]
 
 METHOD = 'suctionnet-normal-std'
 """The baseline's method name (``moransac grasp-bench --methods``, ``moransac grasp --method``)."""
@@ -127,7 +131,7 @@ def window_normals(points: np.ndarray, mask: np.ndarray, window_px: int) -> np.n
     p = (points - shift) * weight[..., None]
 
     def box(image: np.ndarray) -> np.ndarray:
-        return uniform_filter(image, size=window_px, mode='constant', cval=0.0)
+        return cast(np.ndarray, uniform_filter(image, size=window_px, mode='constant', cval=0.0))
 
     count = box(weight)
     safe = np.maximum(count, 1e-12)
@@ -152,12 +156,12 @@ def _std_filter(image: np.ndarray, window_px: int) -> np.ndarray:
 
     mean = uniform_filter(image, size=window_px, mode='reflect')
     mean_sq = uniform_filter(image * image, size=window_px, mode='reflect')
-    return np.sqrt(np.abs(mean_sq - mean * mean))
+    return cast(np.ndarray, np.sqrt(np.abs(mean_sq - mean * mean)))
 
 
 def normal_std_scores(frame: Frame, config: NormalStdConfig = NormalStdConfig(),
                       ) -> NormalStdResult:
-    """The baseline's score map, normals and candidate region of ``frame``."""
+    """Return the baseline's score map, normals and candidate region of ``frame``."""
     from scipy.ndimage import uniform_filter
 
     depth = frame.depth_m
@@ -197,7 +201,7 @@ class NormalStdPick:
 def pick_normal_std(frame: Frame, config: NormalStdConfig = NormalStdConfig(),
                     ) -> tuple[NormalStdPick | None, str, float]:
     """
-    The best-scored candidate pixel of ``frame``, or None with the reason.
+    Return the best-scored candidate pixel of ``frame``, or None with the reason.
 
     Returns ``(pick, reason, seconds)``; ``pick.normal`` faces the camera, so the approach
     is ``-pick.normal``.

@@ -31,9 +31,11 @@ if TYPE_CHECKING:
     from moransac_core.inference.frame import PipelineConfig
     from moransac_core.inference.segmenter import PlaneSegmenter
 
-__all__ = ['CachedLabels', 'LabelPicker', 'NormalStdPicker', 'Pick', 'PickResult', 'Picker',
-           'centroid_rule', 'ground_truth_labels', 'ground_truth_source', 'segmentation_labels',
-           'strategy_rule']
+__all__ = [
+    'CachedLabels', 'LabelPicker', 'NormalStdPicker', 'Pick', 'PickResult', 'Picker', 'Rule',
+    'centroid_rule', 'ground_truth_labels', 'ground_truth_source', 'segmentation_labels',
+    'strategy_rule',
+]
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,10 @@ class _LruCache:
 
 
 def strategy_rule(strategy: str, cup_radius_m: float = 0.015) -> Rule:
-    """The grasp package's ``select_grasp_in_frame`` with ``GraspConfig(strategy, cup)``."""
+    """Return the grasp package's ``select_grasp_in_frame`` as a rule.
+
+    With ``GraspConfig(strategy, cup)``.
+    """
     from moransac_core.grasp import GraspConfig, select_grasp_in_frame
 
     config = GraspConfig(strategy=strategy, cup_radius_m=cup_radius_m)
@@ -112,10 +117,12 @@ def strategy_rule(strategy: str, cup_radius_m: float = 0.015) -> Rule:
 def centroid_rule(frame: Frame, labels: np.ndarray, min_points: int = 200,
                   max_tilt_deg: float = 30.0, min_height_m: float = 0.01) -> PickResult:
     """
-    The paper's bare rule, independent of the grasp package's selection: the table is the
-    largest cluster; among the others with ``min_points``, tilted at most ``max_tilt_deg``
-    from it and ``min_height_m`` above it, the centroid highest above the table, along its
-    normal. No planarity or size filter (a reference for tests and the ground-truth row).
+    Pick by the paper's bare rule, independent of the grasp package's selection.
+
+    The table is the largest cluster; among the others with ``min_points``, tilted at most
+    ``max_tilt_deg`` from it and ``min_height_m`` above it, the centroid highest above the table,
+    along its normal. No planarity or size filter (a reference for tests and the ground-truth
+    row).
     """
     from moransac_core.geometry.cloud import valid_points
     from moransac_core.geometry.clusters import summarize_clusters
@@ -141,7 +148,7 @@ def centroid_rule(frame: Frame, labels: np.ndarray, min_points: int = 200,
 
 
 def ground_truth_labels(frame: Frame) -> np.ndarray:
-    """The frame's ground-truth segment labels on valid depth, 0 elsewhere (and at -1)."""
+    """Return the frame's ground-truth segment labels on valid depth, 0 elsewhere (and at -1)."""
     if frame.labels is None:
         raise ValueError(f'{frame.name}: no ground-truth labels')
     depth = frame.depth_m
@@ -162,7 +169,7 @@ class CachedLabels:
         self._cache = _LruCache(cache_size)
 
     def __call__(self, frame: Frame, key: Hashable) -> tuple[np.ndarray, float]:
-        """The label image of ``frame`` and the seconds it took (0 when cached)."""
+        """Return the label image of ``frame`` and the seconds it took (0 when cached)."""
         cached = self._cache.get(key)
         if cached is not None:
             return cached, 0.0  # type: ignore[return-value]
@@ -174,7 +181,7 @@ class CachedLabels:
 
 def segmentation_labels(segmenter: PlaneSegmenter, pipeline: PipelineConfig | None = None,
                         cache_size: int = 32) -> CachedLabels:
-    """A segmentation method's per-pixel plane labels through ``segment_frame``."""
+    """Return a segmentation method's per-pixel plane labels through ``segment_frame``."""
     from moransac_core.inference.frame import PipelineConfig, segment_frame
 
     config = pipeline if pipeline is not None else PipelineConfig()

@@ -36,6 +36,7 @@ import time
 from collections import Counter, OrderedDict
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -48,8 +49,10 @@ from moransac_core.io.frames import Frame
 from moransac_core.synthetic.config import SyntheticConfig
 from moransac_core.synthetic.scene import Scene
 
-__all__ = ['GROUPS', 'Attempt', 'BenchRow', 'FrameCache', 'ProtocolConfig', 'RoundOutcome',
-           'RowResult', 'group_of', 'run_benchmark', 'run_round']
+__all__ = [
+    'GROUPS', 'Attempt', 'BenchReport', 'BenchRow', 'FrameCache', 'ProtocolConfig', 'RoundOutcome',
+    'RowResult', 'group_of', 'run_benchmark', 'run_round', 'scene_fingerprint',
+]
 
 GROUPS = ('plane', 'curved')
 """Object groups of Table II: boxes are ``plane``, cans (and any other kind) ``curved``."""
@@ -209,7 +212,7 @@ class RowResult:
                         for o in self.rounds for a in o.attempts)
         return dict(sorted(tally.items(), key=lambda kv: (-kv[1], kv[0])))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             'method': self.method, 'strategy': self.strategy, 'counts': self.counts(),
             'reasons': self.reasons(),
@@ -249,8 +252,8 @@ class FrameCache:
         return frame
 
 
-def scene_fingerprint(scene: Scene) -> tuple:
-    """A hashable summary of the scene state: every remaining object's id and pose."""
+def scene_fingerprint(scene: Scene) -> tuple[Any, ...]:
+    """Return a hashable summary of the scene state: every remaining object's id and pose."""
     return tuple((o.object_id, o.T_world_obj.tobytes()) for o in scene.objects)
 
 
@@ -328,7 +331,7 @@ class BenchReport:
     seconds: float = 0.0
     render_seconds: float = 0.0
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         c = self.config
         return {
             'rounds': c.rounds, 'seed': c.seed, 'boxes': c.scene.n_boxes,
@@ -339,7 +342,7 @@ class BenchReport:
             'empty_picks_before_hand_removal': c.empty_picks_before_hand_removal,
         }
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {'settings': self.settings(), 'seconds': self.seconds,
                 'render_seconds': self.render_seconds,
                 'rows': [row.to_json() for row in self.rows]}
@@ -348,8 +351,9 @@ class BenchReport:
 def run_benchmark(rows: Sequence[BenchRow], config: ProtocolConfig = ProtocolConfig(),
                   progress: bool = False) -> BenchReport:
     """
-    Play ``config.rounds`` rounds with every row; rounds outermost, so the rows of a round
-    share its renders.
+    Play ``config.rounds`` rounds with every row.
+
+    Rounds are outermost, so the rows of a round share its renders.
     """
     start = time.perf_counter()
     results = [RowResult(row.method, row.strategy) for row in rows]

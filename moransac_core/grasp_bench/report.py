@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from moransac_core.grasp_bench.protocol import (
     GROUPS,
@@ -23,8 +24,10 @@ from moransac_core.grasp_bench.protocol import (
     RowResult,
 )
 
-__all__ = ['cell', 'markdown', 'plot_rates', 'reasons_table', 'report_from_json', 'table_ii',
-           'table_iii', 'write_json']
+__all__ = [
+    'TABLE_III_METHODS', 'cell', 'markdown', 'plot_rates', 'reasons_table', 'report_from_json',
+    'table_ii', 'table_iii', 'write_json',
+]
 
 TABLE_III_METHODS = ('suctionnet-normal-std', 'mo-ransac')
 """The rows of the Table III analogue, in the paper's order."""
@@ -44,7 +47,7 @@ def _rates(row: RowResult, group: str) -> tuple[str, str]:
 
 
 def table_ii(report: BenchReport) -> str:
-    """The Table II analogue: every row, split Plane / Curved / Overall."""
+    """Format the Table II analogue: every row, split Plane / Curved / Overall."""
     lines = ['| Method | Strategy | Plane S | Plane C | Curved S | Curved C | Overall S '
              '| Overall C |', '|---|---|---|---|---|---|---|---|']
     for row in report.rows:
@@ -54,7 +57,7 @@ def table_ii(report: BenchReport) -> str:
 
 
 def table_iii(report: BenchReport) -> str:
-    """The Table III analogue: the normal-STD baseline and MO-RANSAC rows; '' if neither ran."""
+    """Format the Table III analogue: normal-STD baseline and MO-RANSAC rows; '' if neither ran."""
     rows = [r for m in TABLE_III_METHODS for r in report.rows if r.method == m]
     if not rows:
         return ''
@@ -109,7 +112,7 @@ def write_json(report: BenchReport, path: Path) -> Path:
     return path
 
 
-def report_from_json(data: dict) -> BenchReport:
+def report_from_json(data: dict[str, Any]) -> BenchReport:
     """
     Rebuild a report from :func:`write_json`'s data, for the tables and the plot.
 

@@ -23,7 +23,9 @@ and surroundings), so ids, labels and ground truth follow ``moransac_core.synthe
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 
@@ -181,7 +183,8 @@ class _Draw:
         """Mostly aligned with the round's dominant yaw (tidy tables), sometimes random."""
         if self.rng.uniform() < 0.6:
             quarter = int(self.rng.integers(4))
-            return self.yaw0 + quarter * np.pi / 2 + np.deg2rad(self.rng.normal(0.0, 3.0))
+            return cast(float,
+                        self.yaw0 + quarter * np.pi / 2 + np.deg2rad(self.rng.normal(0.0, 3.0)))
         return float(self.rng.uniform(0.0, 2 * np.pi))
 
     def look(self, height_m: float) -> tuple[tuple[float, float, float], Texture]:
@@ -232,7 +235,7 @@ class _Draw:
         return grid_boxes(make, [[width, width]], [depth], height, [[gap]], [])
 
     def flat_box(self) -> SceneObject:
-        """A thin box with a large footprint lying flat (a book, a tray)."""
+        """Draw a thin box with a large footprint lying flat (a book, a tray)."""
         dx, dy = (_log_uniform(self.rng, *self.config.flat_box_edge_m) for _ in range(2))
         return self.box((dx, dy, float(self.rng.uniform(*self.config.flat_box_height_m))))
 
@@ -249,7 +252,7 @@ class _Draw:
 
     def can(self, lying: bool, scale: float = 1.0,
             height_m: float | None = None) -> SceneObject:
-        """A can posed at the origin; ``height_m`` None draws its height."""
+        """Draw a can posed at the origin; ``height_m`` None draws its height."""
         rng = self.rng
         radius = float(rng.uniform(*self.config.cylinder_radius_m)) * scale
         height = (float(rng.uniform(*self.config.cylinder_height_m)) if height_m is None
@@ -265,7 +268,8 @@ class _Draw:
         return obj
 
 
-def _place_on_table(layout: Layout, draw: _Draw, make, focus: np.ndarray,
+def _place_on_table(layout: Layout, draw: _Draw, make: Callable[..., SceneObject],
+                    focus: np.ndarray,
                     attempts: int = 12) -> SceneObject | None:
     """Slide a freshly drawn object (``make()``) into the clutter; redraw when none fits."""
     for _ in range(attempts):
@@ -279,7 +283,7 @@ def _place_on_table(layout: Layout, draw: _Draw, make, focus: np.ndarray,
 
 
 def _stack_box(layout: Layout, draw: _Draw) -> SceneObject | None:
-    """A box smaller than a box on the table, resting on its top face."""
+    """Place a box smaller than a box on the table, resting on its top face."""
     supports = [o for o in layout.objects if o.kind == 'box' and is_upright(o)
                 and o.placement in ('table', 'row') and min(o.size_m[:2]) >= 0.06]
     if not supports:
@@ -298,7 +302,7 @@ def _stack_box(layout: Layout, draw: _Draw) -> SceneObject | None:
 
 
 def _stack_can(layout: Layout, draw: _Draw) -> SceneObject | None:
-    """An upright can on a box wide enough to hold it."""
+    """Place an upright can on a box wide enough to hold it."""
     r_max = draw.config.cylinder_radius_m[1]
     supports = [o for o in layout.objects if o.kind == 'box' and is_upright(o)
                 and o.placement in ('table', 'row') and min(o.size_m[:2]) >= 0.07]
@@ -351,7 +355,7 @@ def _standard_round(layout: Layout, draw: _Draw, focus: np.ndarray) -> None:
 
 def _hard_round(layout: Layout, draw: _Draw, focus: np.ndarray) -> None:
     """
-    The hard mix: a row, an identical pair, a flat box and a can pair in every round.
+    Build the hard mix: a row, an identical pair, a flat box and a can pair in every round.
 
     The boxes go, in this order of priority, to a row of ``row_length[0]`` boxes, the pair
     (2 boxes), the flat box (1), up to ``row_length[1]`` boxes in the row, then free boxes:
@@ -425,7 +429,7 @@ def round_scene(seed: int, round_index: int, config: BenchSceneConfig = BenchSce
 def scene_from_objects(objects: list[SceneObject], table_half_m: tuple[float, float] = (0.6, 0.4),
                        name: str = 'grasp_scene', seed: int = 0) -> Scene:
     """
-    A scene of hand-placed ``objects`` on a table centred at the origin (tests, examples).
+    Build a scene of hand-placed ``objects`` on a table centred at the origin (tests, examples).
 
     Object ids are given in list order (1..), so ``support_id`` must refer to earlier
     objects; segment labels are assigned as the generator does. ``seed`` draws the table's

@@ -26,7 +26,7 @@ _SHRINK_M = 1e-4  # footprints that only touch at their sides do not hold each o
 
 
 def top_height_m(obj: SceneObject) -> float:
-    """The highest point of the object's bounding box, world z (metres)."""
+    """Return the highest point of the object's bounding box, world z (metres)."""
     return float(obb_corners(*obj.oriented_box())[:, 2].max())
 
 
@@ -65,7 +65,7 @@ def _landing(obj: SceneObject, others: list[SceneObject]) -> tuple[float, int]:
 
 
 def _fall_flat(obj: SceneObject) -> SceneObject:
-    """A leaning box lies down on the table on its largest face, where its centre was."""
+    """Lay a leaning box down on the table on its largest face, where its centre was."""
     size = np.asarray(obj.size_m, float)
     thin = int(np.argmin(size))
     keep = max((k for k in range(3) if k != thin), key=lambda k: size[k])
@@ -115,7 +115,7 @@ def remove_and_settle(scene: Scene, object_id: int) -> Scene:
 
 
 def _rests_on(by_id: dict[int, SceneObject], object_id: int, base_id: int) -> bool:
-    """True when ``object_id`` stands (directly or through others) on ``base_id``."""
+    """Return True when ``object_id`` stands (directly or through others) on ``base_id``."""
     seen = set()
     current = by_id[object_id]
     while current.placement == 'stacked' and current.support_id in by_id:

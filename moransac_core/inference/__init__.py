@@ -11,6 +11,7 @@ The merge itself (Algorithm 2) is :mod:`moransac_core.inference.merge`; the netw
 :mod:`moransac_core.model`.
 """
 
+from moransac_core.geometry.planes import fit_planes_by_label
 from moransac_core.inference.config import (
     DEFAULT_WEIGHTS,
     METHOD_VARIANTS,
@@ -26,7 +27,6 @@ from moransac_core.inference.mo_ransac import (
     assign_part,
     finish,
     fit_cluster_planes,
-    fit_planes_by_label,
     split_parts,
 )
 

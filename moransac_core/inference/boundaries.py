@@ -69,7 +69,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -82,7 +82,7 @@ from moransac_core.geometry.ransac import is_valid_plane
 from moransac_core.jit import kernel
 
 __all__ = ['BoundaryConfig', 'BoundaryEvidence', 'DepthSeams', 'SeamSplit', 'cluster_noise',
-           'rgb_to_lab', 'split_at_seams']
+           'group_medians', 'group_medians_reference', 'rgb_to_lab', 'split_at_seams']
 
 _TREE_POINTS = 4096
 """A group's points in the kd-tree of the closest-pair search are sampled down to this."""
@@ -236,7 +236,7 @@ def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
 
 
 def _at_most(indices: np.ndarray, limit: int, rng: np.random.Generator) -> np.ndarray:
-    """``indices``, or ``limit`` of them drawn from ``rng`` without replacement."""
+    """Return ``indices``, or ``limit`` of them drawn from ``rng`` without replacement."""
     if len(indices) <= limit:
         return indices
     return indices[rng.choice(len(indices), limit, replace=False)]
@@ -245,7 +245,7 @@ def _at_most(indices: np.ndarray, limit: int, rng: np.random.Generator) -> np.nd
 def cluster_noise(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
                   noise: DepthNoise | None = None) -> np.ndarray:
     """
-    The depth noise σ (K,) of each cluster, metres: measured, never below the camera's σ(z).
+    Measure the depth noise σ (K,) of each cluster, metres, never below the camera's σ(z).
 
     The robust spread (1.4826 x the median absolute residual) of the cluster's points about
     its plane, or ``noise.sigma_m`` at the cluster's median depth if that is larger; clusters
@@ -273,17 +273,18 @@ def cluster_noise(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
 
 def group_medians(groups: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
     """
-    The median of ``values`` (n,) in each group of ``groups`` (n,) in [0, count), as
-    ``np.median`` gives it (the mean of the two middle values of an even group); NaN for a
-    group without values. Compiled (a bucket per group, each sorted on its own) or, without
-    numba, :func:`group_medians_reference`.
+    Compute the median of ``values`` (n,) in each group of ``groups`` (n,) in [0, count).
+
+    The median is as ``np.median`` gives it (the mean of the two middle values of an even group);
+    NaN for a group without values. Compiled (a bucket per group, each sorted on its own) or,
+    without numba, :func:`group_medians_reference`.
     """
     groups = np.asarray(groups, np.int64)
     values = np.asarray(values, dtype=np.float64)
     medians = kernel(_build_group_medians)
     if medians is None or not len(values):
         return group_medians_reference(groups, values, count)
-    return medians(groups, values, int(count))
+    return cast('np.ndarray', medians(groups, values, int(count)))
 
 
 def group_medians_reference(groups: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
@@ -305,7 +306,7 @@ def group_medians_reference(groups: np.ndarray, values: np.ndarray, count: int) 
 
 
 def _build_group_medians(numba: Any) -> Callable[..., np.ndarray]:
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def group_medians(groups: np.ndarray, values: np.ndarray,
                       count: int) -> np.ndarray:  # pragma: no cover - compiled
         sizes = np.zeros(count + 1, np.int64)
@@ -326,7 +327,7 @@ def _build_group_medians(numba: Any) -> Callable[..., np.ndarray]:
             out[g] = 0.5 * (part[(size - 1) // 2] + part[size // 2])
         return out
 
-    return group_medians
+    return cast('Callable[..., np.ndarray]', group_medians)
 
 
 def _shifted(image: np.ndarray, offset: int, axis: int) -> np.ndarray:
@@ -437,6 +438,8 @@ class BoundaryEvidence:
 
     def separated(self, clusters_a: np.ndarray, clusters_b: np.ndarray) -> bool:
         """
+        Tell whether a boundary lies between two groups of input clusters.
+
         Whether a boundary lies between the groups of input clusters ``clusters_a`` and
         ``clusters_b``: True vetoes their merge.
         """
@@ -561,15 +564,17 @@ class BoundaryEvidence:
         return float(np.linalg.norm(difference)) > config.colour_delta_e
 
     def _band(self, side: np.ndarray, other: np.ndarray) -> np.ndarray:
-        """The points of ``side`` within ``edge_band_m`` of a point of ``other``."""
+        """Return the points of ``side`` within ``edge_band_m`` of a point of ``other``."""
         tree_points = _at_most(other, _TREE_POINTS, np.random.default_rng(len(other)))
         distance, _ = cKDTree(self.xyz[tree_points]).query(
             self.xyz[side], k=1, distance_upper_bound=self.config.edge_band_m)
-        return side[np.isfinite(distance)]
+        return cast('np.ndarray', side[np.isfinite(distance)])
 
     def _seam_share(self, pairs: _Pairs) -> float:
-        """The share of the walked boundary lines (at most ``free_space_pairs``, spread along
-        the boundary) that cross a gap (:meth:`_gaps`).
+        """
+        Return the share of the walked boundary lines that cross a gap (:meth:`_gaps`).
+
+        At most ``free_space_pairs`` lines are walked, spread along the boundary.
         """
         config = self.config
         count = len(pairs.own)
@@ -582,8 +587,10 @@ class BoundaryEvidence:
                      / len(walked))
 
     def _gaps(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """:meth:`_gap` of every pair ``(p[i], q[i])`` at once (m,) bool: the lines padded to
-        the longest, each pixel's tests masked to its own line.
+        """
+        Apply :meth:`_gap` to every pair ``(p[i], q[i])`` at once (m,) bool.
+
+        The lines are padded to the longest, each pixel's tests masked to its own line.
         """
         config = self.config
         du, dv = self.u[q] - self.u[p], self.v[q] - self.v[p]
@@ -600,7 +607,7 @@ class BoundaryEvidence:
         t = np.minimum(i[None, :], steps[:, None]) / steps[:, None]
         u = np.rint(self.u[p[walk], None] + t * du[:, None]).astype(np.int64)
         v = np.rint(self.v[p[walk], None] + t * dv[:, None]).astype(np.int64)
-        z = self.depth[v, u]
+        z = cast('np.ndarray', self.depth)[v, u]
         valid = (z > 0) & on_line
         thin_hole = (self.thin_hole[v, u] & on_line).any(axis=1)
         K = self.K
@@ -624,8 +631,10 @@ class BoundaryEvidence:
 
     def _gap(self, p: int, q: int) -> bool:
         """
-        Whether the image line from point ``p`` to point ``q`` crosses a gap: a pixel behind
-        both clusters' planes, or a thin hole on a line that crosses no occluder.
+        Tell whether the image line from point ``p`` to point ``q`` crosses a gap.
+
+        A gap is a pixel behind both clusters' planes, or a thin hole on a line that crosses
+        no occluder.
 
         One line at a time, the reference of :meth:`_gaps` (the tests hold them equal).
         """
@@ -636,7 +645,7 @@ class BoundaryEvidence:
         t = np.arange(1, steps) / steps
         u = np.rint(self.u[p] + t * (self.u[q] - self.u[p])).astype(np.int64)
         v = np.rint(self.v[p] + t * (self.v[q] - self.v[p])).astype(np.int64)
-        z = self.depth[v, u]
+        z = cast('np.ndarray', self.depth)[v, u]
         valid = z > 0
         thin_hole = bool(self.thin_hole[v, u].any())
         if valid.sum() < config.free_space_min_pixels and not thin_hole:
@@ -663,19 +672,21 @@ class BoundaryEvidence:
         return thin_hole and not in_front.any()
 
 
-def _build_nearest_in_window(numba: Any) -> Callable[..., tuple]:
+def _build_nearest_in_window(numba: Any) -> Callable[..., tuple[Any, ...]]:
     """
-    The window search of :meth:`BoundaryEvidence._pairs_near`, compiled: the points of
-    ``large`` inside the bounding box of ``small`` grown by ``window``, and each point of
-    ``small``'s nearest among them closer than ``window`` (distance ``inf`` and index -1 for
-    none), by comparing every pair. Returns ``(status, distance, index into large)``: status
-    0 when no point is inside, 1 when searched, 2 (nothing searched) when there are more than
-    ``limit`` pairs and the caller's kd-tree decides.
+    Compile the window search of :meth:`BoundaryEvidence._pairs_near`.
+
+    The compiled search finds the points of ``large`` inside the bounding box of ``small`` grown by
+    ``window``, and each point of ``small``'s nearest among them closer than ``window`` (distance
+    ``inf`` and index -1 for none), by comparing every pair. Returns ``(status, distance, index
+    into large)``: status 0 when no point is inside, 1 when searched, 2 (nothing searched) when
+    there are more than ``limit`` pairs and the caller's kd-tree decides.
     """
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def nearest_in_window(xyz: np.ndarray, small: np.ndarray, large: np.ndarray,
-                          window: float, limit: int) -> tuple:  # pragma: no cover - compiled
+                          window: float,
+                          limit: int) -> tuple[Any, ...]:  # pragma: no cover - compiled
         low = np.full(3, np.inf)
         high = np.full(3, -np.inf)
         for i in small:
@@ -712,7 +723,7 @@ def _build_nearest_in_window(numba: Any) -> Callable[..., tuple]:
                 distance[i] = np.sqrt(best)
         return 1, distance, nearest
 
-    return nearest_in_window
+    return cast('Callable[..., tuple[Any, ...]]', nearest_in_window)
 
 
 @dataclass(frozen=True)
@@ -761,10 +772,12 @@ class SeamSplit:
 def _unique_links_reference(neighbour: np.ndarray, own: np.ndarray) -> tuple[np.ndarray,
                                                                              np.ndarray]:
     """
-    The links of the seam split, each once as (lower, higher) point index, in the order of
-    the lower point and then its list: every point to the points of ``neighbour`` (n, k)
-    after itself (column 0) of its own cluster ``own`` (n,). A pair in both points' lists is
-    kept from the lower point's. numpy; the reference of :func:`_build_unique_links`.
+    Return the links of the seam split, each once as (lower, higher) point index.
+
+    The links are in the order of the lower point and then its list: every point to the points of
+    ``neighbour`` (n, k) after itself (column 0) of its own cluster ``own`` (n,). A pair in both
+    points' lists is kept from the lower point's. numpy; the reference of
+    :func:`_build_unique_links`.
     """
     k = neighbour.shape[1]
     rows = np.repeat(np.arange(len(neighbour)), k - 1)
@@ -775,9 +788,9 @@ def _unique_links_reference(neighbour: np.ndarray, own: np.ndarray) -> tuple[np.
 
 
 def _build_unique_links(numba: Any) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
-    """The compiled :func:`_unique_links_reference` (same links, same order)."""
+    """Compile :func:`_unique_links_reference` (same links, same order)."""
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def unique_links(neighbour: np.ndarray, own: np.ndarray) -> tuple[
             np.ndarray, np.ndarray]:  # pragma: no cover - compiled
         n, k = neighbour.shape
@@ -801,13 +814,16 @@ def _build_unique_links(numba: Any) -> Callable[..., tuple[np.ndarray, np.ndarra
                 count += 1
         return rows[:count], cols[:count]
 
-    return unique_links
+    return cast('Callable[..., tuple[np.ndarray, np.ndarray]]', unique_links)
 
 
 @dataclass(frozen=True)
 class _Links:
-    """The links the seam split walks: start pixel, step to the other end, its cluster's
-    plane and the free-space margin τ, all (m,) or (m, 4).
+    """
+    The links the seam split walks.
+
+    Start pixel, step to the other end, its cluster's plane and the free-space margin τ, all
+    (m,) or (m, 4).
     """
 
     u: np.ndarray
@@ -822,8 +838,10 @@ class _Links:
 def _walk_links_reference(links: _Links, seams: DepthSeams, K: np.ndarray,
                           skip: np.ndarray) -> np.ndarray:
     """
-    Which links (m,) bool cross a seam: their image line, or one of the two lines a pixel
-    either side of it, crosses a thin hole or a pixel more than τ behind the plane. Links in
+    Tell which links (m,) bool cross a seam.
+
+    A link crosses a seam where its image line, or one of the two lines a pixel either side
+    of it, crosses a thin hole or a pixel more than τ behind the plane. Links in
     ``skip`` are not walked (False). numpy, links of one length at a time; the reference of
     the compiled walk (:func:`_build_walk`).
     """
@@ -863,9 +881,9 @@ def _walk_links_reference(links: _Links, seams: DepthSeams, K: np.ndarray,
 
 
 def _build_walk(numba: Any) -> Callable[..., None]:
-    """The compiled :func:`_walk_links_reference`: sets ``cut[i]`` of each link it cuts."""
+    """Compile :func:`_walk_links_reference`: it sets ``cut[i]`` of each link it cuts."""
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def walk(depth: np.ndarray, hole: np.ndarray, fx: float, fy: float, cx: float, cy: float,
              u: np.ndarray, v: np.ndarray, du: np.ndarray, dv: np.ndarray,
              length: np.ndarray, plane: np.ndarray, tau: np.ndarray,
@@ -883,6 +901,8 @@ def _build_walk(numba: Any) -> Callable[..., None]:
                 t = k / span
                 pu0 = np.int64(np.rint(u[i] + t * du[i]))
                 pv0 = np.int64(np.rint(v[i] + t * dv[i]))
+                pv: Any  # np.int64, clipped to the image below
+                pu: Any
                 for shift in (0, -1, 1):
                     pv, pu = (pv0 + shift, pu0) if across else (pv0, pu0 + shift)
                     pv = min(max(pv, 0), height_px - 1)
@@ -899,7 +919,7 @@ def _build_walk(numba: Any) -> Callable[..., None]:
                     break
             cut[i] = crossed
 
-    return walk
+    return cast('Callable[..., None]', walk)
 
 
 def split_at_seams(xyz: np.ndarray, pixel_index: np.ndarray, labels: np.ndarray,

@@ -16,6 +16,17 @@ from moransac_core.inference.boundaries import BoundaryConfig
 from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.precision import PRECISIONS
 
+__all__ = [
+    'DEFAULT_WEIGHTS',
+    'DEVICES',
+    'METHOD_VARIANTS',
+    'NETWORK_SCOPES',
+    'RUNTIMES',
+    'VARIANTS',
+    'WEIGHTS_DIR',
+    'MORansacConfig',
+]
+
 METHOD_VARIANTS = {'mo-ransac': 'rgbd', 'mo-ransac-depth': 'depth',
                    'fps-postprocess': 'fps-postprocess'}
 """The learned methods by name (:data:`moransac_core.inference.methods.LEARNED_METHODS`) and the

@@ -1,6 +1,4 @@
-"""
-Frame-level segmentation: RGB-D frame -> sampled 9-D cloud -> plane segmenter -> label image.
-"""
+"""Frame-level segmentation: RGB-D frame -> sampled 9-D cloud -> plane segmenter -> label image."""
 
 from __future__ import annotations
 
@@ -19,6 +17,8 @@ from moransac_core.geometry.cloud import (
 )
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
+
+__all__ = ['FrameResult', 'PipelineConfig', 'PreparedCloud', 'prepare_cloud', 'segment_frame']
 
 
 @dataclass(frozen=True)
@@ -109,8 +109,10 @@ def segment_frame(
     prepared: PreparedCloud | None = None,
 ) -> FrameResult:
     """
-    Segment one validated frame; labels reach every valid pixel through its nearest sample
-    (in the image where that sample lies on the pixel's surface, else in 3-D:
+    Segment one validated frame.
+
+    Labels reach every valid pixel through its nearest sample (in the image where that sample lies
+    on the pixel's surface, else in 3-D:
     :func:`~moransac_core.geometry.cloud.labels_to_image_grid`).
 
     ``prepared`` (from :func:`prepare_cloud` with the same config) lets several segmenters

@@ -91,7 +91,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -280,7 +280,7 @@ def _fraction_exceeds(points: np.ndarray, plane: np.ndarray, distance: float,
 def _build_fraction_exceeds(numba: Any) -> Callable[..., bool]:
     """:func:`_fraction_exceeds` compiled: one pass that stops once too many points are off."""
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def exceeds(points: np.ndarray, a: float, b: float, c: float, d: float, distance: float,
                 fraction: float) -> bool:  # pragma: no cover - compiled
         count = len(points)
@@ -294,7 +294,7 @@ def _build_fraction_exceeds(numba: Any) -> Callable[..., bool]:
                     return False
         return (count - off) / count > fraction
 
-    return exceeds
+    return cast('Callable[..., bool]', exceeds)
 
 
 def _run(alive: Callable[[int], bool], linked: Callable[[int], Iterable[int]],
@@ -321,7 +321,7 @@ def _run(alive: Callable[[int], bool], linked: Callable[[int], Iterable[int]],
 def _schedule(part: np.ndarray, two_stage: bool,
               config: MergeConfig) -> list[tuple[np.ndarray | None, bool]]:
     """
-    The stages as (link mask or None for all links, relink first), in order.
+    List the stages as (link mask or None for all links, relink first), in order.
 
     After the stage of parts (if any), stages with all links; each of those starts with a
     relink while rounds remain. A stage that starts with a relink and merges nothing ends
@@ -387,7 +387,8 @@ class _Groups:
     def refit(self, a: int) -> np.ndarray:
         mean = self.sum[a] / self.count[a]
         covariance = self.outer[a] / self.count[a] - np.outer(mean, mean)
-        return planes_from_moments(mean + self.reference, covariance, self.count[a])[0]
+        return cast('np.ndarray',
+                    planes_from_moments(mean + self.reference, covariance, self.count[a])[0])
 
     def merge(self, a: int, b: int) -> None:
         self.points[a] = np.concatenate([self.points[a], self.points[b]])
@@ -438,7 +439,8 @@ class _Groups:
         # (this does not change which neighbour passes first).
         gap = np.maximum(0.0, np.maximum(self.low[near] - self.high[a],
                                          self.low[a] - self.high[near]))
-        return near[np.einsum('ni,ni->n', gap, gap) < self.config.max_gap_m ** 2]
+        close = np.einsum('ni,ni->n', gap, gap) < self.config.max_gap_m ** 2
+        return cast('np.ndarray', near[close])
 
     def passes(self, a: int, b: int) -> bool:
         """Run the test of Algorithm 2 on groups ``a`` and ``b`` (cached until either changes)."""
@@ -511,7 +513,8 @@ def _knn_links(centroid: np.ndarray, alive: np.ndarray, neighbours: int) -> np.n
 def _box_links(low: np.ndarray, high: np.ndarray, alive: np.ndarray, gap: float) -> np.ndarray:
     """Symmetric (K, K) links of live groups whose boxes (K, 3) are closer than ``gap``."""
     box = np.maximum(0.0, np.maximum(low[:, None] - high[None], low[None] - high[:, None]))
-    link = (np.einsum('abi,abi->ab', box, box) < gap * gap) & alive[:, None] & alive[None]
+    link: np.ndarray = ((np.einsum('abi,abi->ab', box, box) < gap * gap) & alive[:, None]
+                        & alive[None])
     np.fill_diagonal(link, False)
     return link
 
@@ -541,11 +544,13 @@ def _closer_than(points_a: np.ndarray, points_b: np.ndarray, gap: float) -> bool
 
 
 def _build_any_closer(numba: Any) -> Callable[..., bool]:
-    """Whether two point sets (n, 3), (m, 3) have a pair closer than sqrt(``gap2``): every
-    pair, stopping at the first, compiled.
+    """
+    Compile the test whether two point sets (n, 3), (m, 3) have a pair closer than sqrt(gap2).
+
+    It compares every pair, stopping at the first closer than sqrt(``gap2``).
     """
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
     def any_closer(small: np.ndarray, large: np.ndarray,
                    gap2: float) -> bool:  # pragma: no cover - compiled
         for i in range(len(small)):
@@ -556,7 +561,7 @@ def _build_any_closer(numba: Any) -> Callable[..., bool]:
                     return True
         return False
 
-    return any_closer
+    return cast('Callable[..., bool]', any_closer)
 
 
 def merge_clusters(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray,
@@ -647,7 +652,7 @@ def merge_clusters_naive(xyz: np.ndarray, labels: np.ndarray, planes: np.ndarray
     live = {k for k in range(count) if len(members[k])}
 
     def centre(k: int) -> np.ndarray:
-        return members[k].mean(axis=0)
+        return cast('np.ndarray', members[k].mean(axis=0))
 
     def nearest(k: int) -> list[int]:
         others = sorted((float(np.linalg.norm(centre(k) - centre(j))), j)

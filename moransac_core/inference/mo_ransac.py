@@ -46,7 +46,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -67,7 +67,19 @@ from moransac_core.inference.precision import (
 from moransac_core.inference.segmenter import Segmentation
 
 if TYPE_CHECKING:
+    from moransac_core.geometry.cloud import DepthImage
     from moransac_core.inference.onnx_network import OnnxNetwork
+    from moransac_core.model.network import DPCNet
+
+__all__ = [
+    'STAGES',
+    'VOTE_NEIGHBOURS',
+    'MORansacSegmenter',
+    'assign_part',
+    'finish',
+    'fit_cluster_planes',
+    'split_parts',
+]
 
 STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
 """Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
@@ -111,7 +123,7 @@ def split_parts(features: np.ndarray, num_parts: int, fit_points: int, n_init: i
     with threadpool_limits(1, user_api='openmp'), warnings.catch_warnings():
         warnings.simplefilter('ignore')  # "fewer distinct clusters than n_clusters"
         kmeans.fit(sample)
-        return kmeans.predict(data).astype(np.int64)
+        return cast('np.ndarray', kmeans.predict(data).astype(np.int64))
 
 
 # --- network and eq. 1 -----------------------------------------------------------------------
@@ -159,7 +171,7 @@ class _Network:
         self.runtime = 'onnxruntime' if self.onnx is not None else 'torch'
 
     def _onnx(self, runtime: str, name: str) -> OnnxNetwork | None:
-        """The ONNX Runtime session ``runtime`` asks for, or None for torch (see RUNTIMES)."""
+        """Return the ONNX Runtime session ``runtime`` asks for, or None for torch (RUNTIMES)."""
         from moransac_core.inference.onnx_network import OnnxNetwork, onnxruntime_version
 
         if runtime == 'torch':
@@ -176,7 +188,8 @@ class _Network:
         key = (str(self.path.resolve()), self.path.stat().st_mtime_ns, self.threads)
         if why is None and key not in _ONNX_SESSIONS:
             try:  # one export per checkpoint and process (about 1 s)
-                _ONNX_SESSIONS[key] = OnnxNetwork(self.model, self.dpc, self.threads)
+                _ONNX_SESSIONS[key] = OnnxNetwork(cast('DPCNet', self.model), self.dpc,
+                                                  self.threads)
             except Exception as error:  # any exporter or session failure: torch runs it
                 why = f'the export failed: {type(error).__name__}: {error}'.splitlines()[0]
         if why is not None:
@@ -188,8 +201,10 @@ class _Network:
 
     def _measure(self, points: int = _MEASURE_POINTS, repeats: int = 3) -> tuple[float, float]:
         """
-        Median seconds of one fp32 and one bf16 pass over a synthetic part of ``points``
-        points (``auto``'s check; :func:`~moransac_core.inference.precision.measure_forward`).
+        Measure the median seconds of one fp32 and one bf16 pass over a synthetic part.
+
+        The part has ``points`` points (``auto``'s check;
+        :func:`~moransac_core.inference.precision.measure_forward`).
         """
         import torch
 
@@ -505,8 +520,9 @@ class MORansacSegmenter:
         if source is not None and (cfg.boundary.seam_split or cfg.boundary.free_space):
             seams = DepthSeams(source.depth_m, source.K, cfg.boundary)
         if cfg.boundary.seam_split and seams is not None:
-            pieces = split_at_seams(xyz, cloud.pixel_index, members, planes, source.depth_m,
-                                    source.K, cfg.boundary, seams)
+            depth = cast('DepthImage', source)  # not None: seams were built from it
+            pieces = split_at_seams(xyz, cloud.pixel_index, members, planes, depth.depth_m,
+                                    depth.K, cfg.boundary, seams)
             members, planes = pieces.labels, pieces.planes
             cluster_part = cluster_part[pieces.parent]
         veto = None

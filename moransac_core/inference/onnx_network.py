@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import warnings
+from typing import cast
 
 import numpy as np
 import torch
@@ -36,8 +37,10 @@ _OPSET = 17
 
 
 def onnxruntime_version() -> str | None:
-    """The installed ONNX Runtime's version, or None where it (or ``onnx``, which torch's
-    exporter needs) is not installed.
+    """
+    Return the installed ONNX Runtime's version, or None where it is not installed.
+
+    None also where ``onnx``, which torch's exporter needs, is not installed.
     """
     try:
         import onnx  # noqa: F401
@@ -57,8 +60,8 @@ class FlatDPC(nn.Module):
 
     def forward(self, network_input: torch.Tensor, *tensors: torch.Tensor) -> torch.Tensor:
         n = self.levels
-        return self.model(network_input, Hierarchy(
-            *(tuple(tensors[i * n:(i + 1) * n]) for i in range(len(FIELDS)))))
+        return cast('torch.Tensor', self.model(network_input, Hierarchy(
+            *(tuple(tensors[i * n:(i + 1) * n]) for i in range(len(FIELDS))))))
 
 
 def _flat(network_input: torch.Tensor, hierarchy: Hierarchy) -> dict[str, np.ndarray]:
@@ -99,10 +102,11 @@ class OnnxNetwork:
             # The exporter's deprecation notice, and tracer warnings on the model's shape
             # checks (constant for a level layout; N stays dynamic).
             warnings.simplefilter('ignore', DeprecationWarning)
-            warnings.simplefilter('ignore', torch.jit.TracerWarning)
+            warnings.simplefilter('ignore', torch.jit.TracerWarning)  # type: ignore[attr-defined]
             torch.onnx.export(
                 FlatDPC(model, levels).eval(), tuple(torch.from_numpy(a) for a in feed.values()),
-                buffer, dynamo=False, input_names=names, output_names=['votes'],
+                buffer,  # type: ignore[arg-type]  # the exporter takes a file-like object too
+                dynamo=False, input_names=names, output_names=['votes'],
                 dynamic_axes={'network_input': {1: 'points'}, 'interp_index_0': {1: 'points'},
                               'interp_weight_0': {1: 'points'}, 'votes': {1: 'points'}},
                 opset_version=_OPSET)
@@ -119,4 +123,4 @@ class OnnxNetwork:
 
     def __call__(self, network_input: torch.Tensor, hierarchy: Hierarchy) -> np.ndarray:
         """Votes (1, N, 3) float32 of ``network_input`` (1, N, C) with its ``hierarchy``."""
-        return self.session.run(None, _flat(network_input, hierarchy))[0]
+        return cast('np.ndarray', self.session.run(None, _flat(network_input, hierarchy))[0])

@@ -34,6 +34,7 @@ __all__ = [
     'PRECISIONS',
     'PrecisionChoice',
     'autocast',
+    'forget_resolved',
     'measure_forward',
     'native_bf16',
     'resolve_precision',
@@ -137,7 +138,7 @@ def resolve_precision(requested: str, device: str = 'cpu',
                       capability: Callable[[], tuple[bool, str]] | None = None,
                       cache_key: str = '') -> PrecisionChoice:
     """
-    The precision to run in for ``requested`` (one of :data:`PRECISIONS`) on ``device``.
+    Choose the precision to run in for ``requested`` (one of :data:`PRECISIONS`) on ``device``.
 
     For ``auto`` on a CPU: ``capability()`` (default :func:`native_bf16`) decides whether
     bf16 is possible; if so ``measure()`` (seconds of one fp32 and one bf16 forward pass,

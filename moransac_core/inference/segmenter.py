@@ -9,6 +9,8 @@ import numpy as np
 
 from moransac_core.geometry.cloud import Cloud
 
+__all__ = ['PlaneSegmenter', 'Segmentation', 'relabel_compact']
+
 
 @dataclass
 class Segmentation:

@@ -35,6 +35,9 @@ __all__ = [
     'BagTopic',
     'BagWriter',
     'RgbdTopics',
+    'camera_info_message',
+    'header',
+    'image_message',
     'open_bag',
     'typestore',
     'write_rgbd_bag',
@@ -66,13 +69,17 @@ class RgbdTopics:
     frame_id: str = 'camera_color_optical_frame'
 
     def relative(self) -> RgbdTopics:
-        """The same names without the leading ``/`` (resolved in a node's namespace)."""
+        """Return the same names without the leading ``/`` (resolved in a node's namespace)."""
         return RgbdTopics(self.color.lstrip('/'), self.depth.lstrip('/'),
                           self.camera_info.lstrip('/'), self.frame_id)
 
     def absolute(self) -> RgbdTopics:
-        """The same names with a leading ``/`` (as a bag records an un-namespaced camera)."""
-        return RgbdTopics(*(f'/{name.lstrip("/")}' for name in
+        """
+        Return the same names with a leading ``/``.
+
+        As a bag records an un-namespaced camera.
+        """
+        return RgbdTopics(*(f'/{name.lstrip("/")}' for name in  # type: ignore[call-arg]
                             (self.color, self.depth, self.camera_info)), self.frame_id)
 
 
@@ -201,18 +208,22 @@ def _first_line(exc: BaseException) -> str:
 def _is_reliable(profile: Any) -> bool:
     from rosbags.interfaces import QosReliability
 
-    return profile.reliability != QosReliability.BEST_EFFORT
+    return bool(profile.reliability != QosReliability.BEST_EFFORT)
 
 
 def _is_transient_local(profile: Any) -> bool:
     from rosbags.interfaces import QosDurability
 
-    return profile.durability == QosDurability.TRANSIENT_LOCAL
+    return bool(profile.durability == QosDurability.TRANSIENT_LOCAL)
 
 
 @cache
 def typestore() -> Any:
-    """The ROS 2 Jazzy message types of ``rosbags`` (build messages with ``.types[name]``)."""
+    """
+    Return the ROS 2 Jazzy message types of ``rosbags``.
+
+    Build messages with ``.types[name]``.
+    """
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
@@ -294,7 +305,7 @@ class BagWriter:
 
 
 def header(stamp_ns: int, frame_id: str) -> Any:
-    """A typestore ``std_msgs/msg/Header``."""
+    """Build a typestore ``std_msgs/msg/Header``."""
     types = typestore().types
     stamp = types['builtin_interfaces/msg/Time'](sec=int(stamp_ns // 1_000_000_000),
                                                  nanosec=int(stamp_ns % 1_000_000_000))
@@ -302,7 +313,11 @@ def header(stamp_ns: int, frame_id: str) -> Any:
 
 
 def image_message(array: np.ndarray, encoding: str, stamp_ns: int, frame_id: str) -> Any:
-    """A typestore ``sensor_msgs/msg/Image`` of a C-contiguous little-endian (H, W[, C]) array."""
+    """
+    Build a typestore ``sensor_msgs/msg/Image``.
+
+    A typestore ``sensor_msgs/msg/Image`` of a C-contiguous little-endian (H, W[, C]) array.
+    """
     array = np.ascontiguousarray(array)
     height, width = array.shape[:2]
     return typestore().types['sensor_msgs/msg/Image'](
@@ -312,7 +327,7 @@ def image_message(array: np.ndarray, encoding: str, stamp_ns: int, frame_id: str
 
 def camera_info_message(K: np.ndarray, shape: tuple[int, int], stamp_ns: int,
                         frame_id: str) -> Any:
-    """A typestore ``sensor_msgs/msg/CameraInfo``: pinhole ``K`` (3, 3), no distortion."""
+    """Build a typestore ``sensor_msgs/msg/CameraInfo``: pinhole ``K`` (3, 3), no distortion."""
     types = typestore().types
     K = np.asarray(K, np.float64)
     P = np.zeros((3, 4))

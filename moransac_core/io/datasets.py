@@ -49,6 +49,7 @@ import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -249,7 +250,8 @@ def intrinsics_from_pcd(path: str | Path, image_shape: tuple[int, int]) -> np.nd
     if not path.is_file():
         raise FrameError(f'{path}: no such point cloud file')
     cloud = o3d.io.read_point_cloud(
-        str(path), format='pcd', remove_nan_points=False, remove_infinite_points=False,
+        str(path), format='pcd',  # type: ignore[arg-type]  # open3d takes a str too
+        remove_nan_points=False, remove_infinite_points=False,
     )
     points = np.asarray(cloud.points)
     height, width = image_shape
@@ -312,7 +314,7 @@ def load_png_pair(
 
 def png_pair_of(path: str | Path) -> tuple[Path, Path, Path] | None:
     """
-    The colour, depth and camera files of the PNG pair ``path`` is one half of, else None.
+    Return the colour, depth and camera files of the PNG pair ``path`` is one half of, or None.
 
     ``path`` names ``NNNN-color.png`` or ``NNNN-depth.png``; the camera file is
     ``camera_params.json`` in the same folder. Nothing is read: missing files are named when
@@ -462,7 +464,7 @@ def _attempt(name: str, load: Callable[[], Frame]) -> Item:
 def _iter_npz(paths: list[Path], root: Path) -> Iterator[Item]:
     for path in paths:
         name = path.relative_to(root).with_suffix('').as_posix()
-        yield _attempt(name, lambda path=path: load_frame(path))
+        yield _attempt(name, cast(Callable[[], Frame], lambda path=path: load_frame(path)))
 
 
 def _iter_png_pairs(root: Path) -> Iterator[Item]:
@@ -474,7 +476,8 @@ def _iter_png_pairs(root: Path) -> Iterator[Item]:
         for colour in colours:
             stem = colour.name.removesuffix(_COLOR_SUFFIX)
             depth = root / f'{stem}{_DEPTH_SUFFIX}'
-            yield _attempt(stem, lambda c=colour, d=depth: load_png_pair(c, d, camera))
+            yield _attempt(stem, cast(Callable[[], Frame],
+                                      lambda c=colour, d=depth: load_png_pair(c, d, camera)))
 
     return items()
 
@@ -494,14 +497,16 @@ def _iter_ocid(root: Path, K: np.ndarray | None) -> Iterator[Item]:
             name = name.removeprefix('rgb/')
             if seq_K is None:
                 seq_K = _first_intrinsics(rgb, seq / 'pcd' / f'{rgb.stem}.pcd')
-            yield _attempt(name, lambda rgb=rgb, K=seq_K: load_ocid_frame(rgb, K=K))
+            yield _attempt(name, cast(Callable[[], Frame],
+                                      lambda rgb=rgb, K=seq_K: load_ocid_frame(rgb, K=K)))
 
 
 def _iter_osd(root: Path, K: np.ndarray | None) -> Iterator[Item]:
     for colour in _sorted((root / 'image_color').glob('*.png')):
         if K is None:  # one Kinect for the whole dataset: fit K to the first cloud
             K = _first_intrinsics(colour, root / 'pcd' / f'{colour.stem}.pcd')
-        yield _attempt(colour.stem, lambda c=colour, K=K: load_osd_frame(c, K=K))
+        yield _attempt(colour.stem, cast(Callable[[], Frame],
+                                         lambda c=colour, K=K: load_osd_frame(c, K=K)))
 
 
 def iter_frame_paths(paths: Iterable[str | Path]) -> Iterator[Item]:
@@ -523,7 +528,7 @@ def iter_frame_paths(paths: Iterable[str | Path]) -> Iterator[Item]:
             if pair[0] not in seen:
                 seen.add(pair[0])
                 yield _attempt(pair[0].name.removesuffix(_COLOR_SUFFIX),
-                               lambda pair=pair: load_png_pair(*pair))
+                               cast(Callable[[], Frame], lambda pair=pair: load_png_pair(*pair)))
         elif path.is_dir():
             try:
                 yield from iter_frames(path)

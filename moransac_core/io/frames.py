@@ -19,11 +19,21 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from moransac_core.errors import FrameError
 from moransac_core.geometry.cloud import valid_depth_mask
+
+__all__ = [
+    'MAX_DEPTH_M',
+    'Frame',
+    'frame_from_arrays',
+    'load_frame',
+    'save_frame',
+    'validate_frame',
+]
 
 MAX_DEPTH_M = 1000.0
 """Depth beyond this is refused as implausible (wrong units or ``depth_scale``)."""
@@ -221,7 +231,7 @@ def save_frame(path: str | Path, frame: Frame, compress: bool = True) -> Path:
     if path.suffix != '.npz':  # numpy appends it; return the file actually written
         path = path.with_name(path.name + '.npz')
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays: dict[str, np.ndarray] = {
+    arrays: dict[str, Any] = {
         'rgb': frame.rgb, 'depth': frame.depth_m.astype(np.float32), 'K': frame.K,
     }
     for key in ('labels', 'objects', 'normals'):

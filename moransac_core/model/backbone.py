@@ -19,11 +19,17 @@ Two rewrites keep the work down without changing the function (up to rounding):
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
 
 from moransac_core.model.config import DPCConfig
 from moransac_core.model.ops import Hierarchy
+
+__all__ = [
+    'FeaturePropagation', 'PointNet2Backbone', 'SetAbstraction', 'SharedMLP', 'gather_points',
+]
 
 
 def gather_points(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -46,12 +52,12 @@ class _NormAct(nn.Module):
 
     def __init__(self, channels: int, momentum: float) -> None:
         super().__init__()
-        self.norm = nn.BatchNorm1d(channels, momentum=momentum)
+        self.norm: nn.Module = nn.BatchNorm1d(channels, momentum=momentum)
         self.act = nn.ReLU(inplace=True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
-        return self.act(self.norm(x.reshape(-1, shape[-1]))).reshape(shape)
+        return cast(torch.Tensor, self.act(self.norm(x.reshape(-1, shape[-1]))).reshape(shape))
 
 
 class SharedMLP(nn.Module):
@@ -66,7 +72,7 @@ class SharedMLP(nn.Module):
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
+        return cast(torch.Tensor, self.layers(x))
 
 
 class SetAbstraction(nn.Module):
@@ -146,7 +152,7 @@ class FeaturePropagation(nn.Module):
         """
         neighbours = gather_points(self.coarse(coarse), interp_index)  # (B, N, 3, W0)
         interpolated = (neighbours * interp_weight.unsqueeze(-1)).sum(dim=2)  # (B, N, W0)
-        return self.rest(self.first_norm(interpolated + self.skip(skip)))
+        return cast(torch.Tensor, self.rest(self.first_norm(interpolated + self.skip(skip))))
 
 
 class PointNet2Backbone(nn.Module):

@@ -29,6 +29,8 @@ from moransac_core.model.config import DPCConfig
 from moransac_core.model.errors import CheckpointError
 from moransac_core.model.network import DPCNet
 
+__all__ = ['FORMAT', 'VERSION', 'load_checkpoint', 'save_checkpoint', 'state_digest']
+
 FORMAT = 'moransac.dpc'
 """Value of the ``format`` key that marks a DPC checkpoint."""
 

@@ -32,6 +32,8 @@ from moransac_core.config_checks import is_int as _is_int
 from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
 
+__all__ = ['ACTIVATIONS', 'GROUPINGS', 'DPCConfig']
+
 ACTIVATIONS = ('relu', 'leaky_relu', 'tanh', 'gelu', 'identity')
 """Non-linearities the voting layers accept."""
 

@@ -2,6 +2,8 @@
 
 from moransac_core.errors import MoransacError
 
+__all__ = ['CheckpointError']
+
 
 class CheckpointError(MoransacError):
     """A DPC checkpoint is missing, unreadable, not a moransac checkpoint, or does not fit."""

@@ -23,6 +23,8 @@ BatchNorm left to train. ``test_model_fold.py`` holds its output to the unfolded
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from torch import nn
 
@@ -72,7 +74,7 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
         raise ValueError('fold_batch_norm needs a model in eval mode (model.eval())')
     for module in model.modules():
         if isinstance(module, SharedMLP):
-            layers = list(module.layers)
+            layers: list[Any] = list(module.layers)
             for linear, norm_act in zip(layers[::2], layers[1::2], strict=True):
                 _fold((linear,), linear, norm_act)
         elif isinstance(module, SetAbstraction):

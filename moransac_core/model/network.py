@@ -23,6 +23,10 @@ from moransac_core.model.config import DPCConfig
 from moransac_core.model.ops import Hierarchy, build_hierarchy, farthest_point_sample
 from moransac_core.model.voting import VotingLayers
 
+__all__ = [
+    'DPCNet', 'assign_clusters', 'assign_clusters_naive', 'prepare_input', 'to_network_units',
+]
+
 
 def to_network_units(xyz_m: np.ndarray, config: DPCConfig) -> tuple[np.ndarray, np.ndarray]:
     """

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -27,12 +28,18 @@ from scipy.spatial import cKDTree
 
 from moransac_core.model.config import DPCConfig
 
+__all__ = [
+    'INTERP_EPS', 'Hierarchy', 'ball_query', 'ball_query_naive', 'build_hierarchy',
+    'covering_radius', 'farthest_point_sample', 'farthest_point_sample_naive', 'knn', 'knn_naive',
+    'three_nn_interpolate_weights', 'three_nn_interpolate_weights_naive',
+]
+
 INTERP_EPS = 1e-8
 """Added to the distances of 3-NN interpolation before inverting them (PointNet++ value)."""
 
 
 def _points(name: str, value: np.ndarray, dtype: type = np.float64) -> np.ndarray:
-    array = np.asarray(value, dtype=dtype)
+    array: np.ndarray = np.asarray(value, dtype=dtype)
     if array.ndim != 2 or array.shape[1] != 3:
         raise ValueError(f'{name} must have shape (N, 3), got {array.shape}')
     if not np.isfinite(array).all():
@@ -140,7 +147,7 @@ def covering_radius(xyz: np.ndarray, index: np.ndarray) -> float:
 
 def knn(query: np.ndarray, ref: np.ndarray, k: int) -> np.ndarray:
     """
-    Indices ``(M, k)`` int64 of the ``k`` points of ``ref`` (N, 3) nearest each ``query`` point.
+    Return indices ``(M, k)`` int64 of the ``k`` points of ``ref`` (N, 3) nearest each ``query``.
 
     Nearest first; a kd-tree (scipy cKDTree, all cores). Ties may be broken in any order.
     """
@@ -164,7 +171,7 @@ def knn_naive(query: np.ndarray, ref: np.ndarray, k: int) -> np.ndarray:
 
 def ball_query(query: np.ndarray, ref: np.ndarray, k: int, radius: float) -> np.ndarray:
     """
-    The ``k`` points of ``ref`` nearest each ``query`` point among those within ``radius``.
+    Return the ``k`` points of ``ref`` nearest each ``query`` point among those within ``radius``.
 
     Returns ``(M, k)`` int64, nearest first. A query with fewer than ``k`` points within the
     radius repeats its nearest one in the empty slots (PointNet++ pads with its first
@@ -198,13 +205,14 @@ def ball_query_naive(query: np.ndarray, ref: np.ndarray, k: int, radius: float) 
 
 def _inverse_distance_weights(dist: np.ndarray) -> np.ndarray:
     reciprocal = 1.0 / (dist + INTERP_EPS)
-    return (reciprocal / reciprocal.sum(axis=1, keepdims=True)).astype(np.float32)
+    return cast(np.ndarray,
+                (reciprocal / reciprocal.sum(axis=1, keepdims=True)).astype(np.float32))
 
 
 def three_nn_interpolate_weights(query: np.ndarray, ref: np.ndarray) -> tuple[
         np.ndarray, np.ndarray]:
     """
-    The 3 points of ``ref`` (N >= 3, 3) nearest each ``query`` point and their weights.
+    Return the 3 points of ``ref`` (N >= 3, 3) nearest each ``query`` point and their weights.
 
     Returns ``index (M, 3)`` int64 and ``weight (M, 3)`` float32, weights proportional to
     ``1 / (distance + 1e-8)`` and summing to 1 per row (feature propagation of PointNet++:

@@ -24,10 +24,14 @@ Ambiguities, and what is done here:
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
 
 from moransac_core.model.config import DPCConfig
+
+__all__ = ['VotingLayers', 'make_activation']
 
 
 def make_activation(name: str) -> nn.Module:
@@ -57,4 +61,5 @@ class VotingLayers(nn.Module):
         """Return the votes Δx (B, N, 3) of ``features`` (B, N, feature_dim)."""
         batch, points, _ = features.shape
         h = self.act2(self.fc2(self.act1(self.fc1(features))))  # (B, N, 3)
-        return self.norm(h.reshape(batch * points, 3)).reshape(batch, points, 3)
+        return cast(torch.Tensor,
+                    self.norm(h.reshape(batch * points, 3)).reshape(batch, points, 3))

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -78,8 +78,10 @@ class SceneCloud:
 
 def tool_boxes(safety: SafetyConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """
-    The tool as ``(name, lo (3,), hi (3,))`` boxes in the TCP frame (z along the approach,
-    the body at negative z), not yet grown by the clearance.
+    Return the tool as ``(name, lo (3,), hi (3,))`` boxes in the TCP frame.
+
+    In that frame z is along the approach and the body at negative z; the boxes are not yet
+    grown by the clearance.
 
     The body shapes are the bounding boxes of consecutive groups of :data:`BODY_SHAPE_POINTS`
     points of ``tool_body_points_m`` (a shorter last group makes one too); the cup runs from
@@ -102,9 +104,10 @@ def obstacles_above_target(scene: SceneCloud, T_base_cam: np.ndarray,
                            target_base: np.ndarray, approach_base: np.ndarray,
                            safety: SafetyConfig) -> np.ndarray:
     """
-    The (M, 3) base-frame points of ``scene`` that a pick's tool could reach: finite, not on
-    the target cluster, and higher than the target's surface along the approach by more
-    than ``path_clearance_m``.
+    Return the (M, 3) base-frame points of ``scene`` that a pick's tool could reach.
+
+    Those are the points that are finite, not on the target cluster, and higher than the
+    target's surface along the approach by more than ``path_clearance_m``.
     """
     points = transform_points(T_base_cam, scene.points_cam)
     keep = np.isfinite(points).all(axis=1)
@@ -114,16 +117,17 @@ def obstacles_above_target(scene: SceneCloud, T_base_cam: np.ndarray,
     approach = approach / np.linalg.norm(approach)
     height = (np.asarray(target_base, dtype=float) - points) @ approach  # up, out of the surface
     keep &= height > safety.path_clearance_m
-    return points[keep]
+    return cast(np.ndarray, points[keep])
 
 
 def check_clearance(start: object, end: object, obstacles_base: np.ndarray,
                     safety: SafetyConfig, what: str = 'move') -> None:
     """
-    Raise SafetyError if a point of ``obstacles_base`` (M, 3) lies in the volume the tool
-    sweeps on the linear move from ``start`` to ``end`` (UR poses, base frame), each of
-    :func:`tool_boxes` grown by ``safety.path_clearance_m`` (at least
-    :data:`MIN_OBSTACLE_POINTS` of them in one box at one step).
+    Raise SafetyError if points of ``obstacles_base`` (M, 3) lie in the tool's swept volume.
+
+    The volume is the one the tool sweeps on the linear move from ``start`` to ``end`` (UR
+    poses, base frame), each of :func:`tool_boxes` grown by ``safety.path_clearance_m`` (at
+    least :data:`MIN_OBSTACLE_POINTS` of them in one box at one step).
     """
     points = np.asarray(obstacles_base, dtype=float).reshape(-1, 3)
     if not len(points):

@@ -1,6 +1,7 @@
 """
-Picks chosen from grasp selections, and clearing a table with the paper's rule: an object that
-fails twice in a row is reported and skipped.
+Picks chosen from grasp selections, and clearing a table with the paper's rule.
+
+The rule: an object that fails twice in a row is reported and skipped.
 
 An object is known only by where its target lies in the base frame: a later target within
 ``same_object_radius_m`` of a failed one is the same object. Clearing stops when no target is
@@ -24,7 +25,7 @@ from moransac_core.robot.clearance import SceneCloud
 from moransac_core.robot.errors import RobotError, SafetyError, VacuumError
 from moransac_core.robot.pick import PickController, PickOutcome
 
-__all__ = ['Attempt', 'ClearConfig', 'ClearReport', 'TableClearer']
+__all__ = ['Attempt', 'Capture', 'ClearConfig', 'ClearReport', 'TableClearer']
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +107,11 @@ class ClearReport:
 
 def _arm_fault(outcome: PickOutcome) -> bool:
     """
-    Whether the pick failed at the arm, not at the object: any robot error but a refused
-    plan (SafetyError, nothing was sent) and a cup that did not hold (VacuumError). A bare
-    RobotError (a move the controller refused, a stop the code did not expect) counts: the
-    next pick must wait for a person, not go on.
+    Return whether the pick failed at the arm, not at the object.
+
+    That is any robot error but a refused plan (SafetyError, nothing was sent) and a cup that
+    did not hold (VacuumError). A bare RobotError (a move the controller refused, a stop the
+    code did not expect) counts: the next pick must wait for a person, not go on.
     """
     error = outcome.error
     return isinstance(error, RobotError) and not isinstance(error, SafetyError | VacuumError)
@@ -140,7 +142,7 @@ class TableClearer:
 
     def choose(self, selection: GraspSelection, T_base_tcp_capture: object,
                ) -> tuple[int, np.ndarray] | None:
-        """The best candidate not on a skipped object: (index, target in the base frame)."""
+        """Return the best candidate not on a skipped object: (index, target in the base frame)."""
         if not len(selection.candidates):
             return None
         T_base_cam = as_transform(T_base_tcp_capture) @ self.controller.setup.hand_eye.T_tcp_cam

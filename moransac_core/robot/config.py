@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -45,6 +45,7 @@ from moransac_core.robot.safety import check_motion, check_pose
 __all__ = [
     'BACKENDS',
     'CELL_CHECKS',
+    'DEFAULT_TOOL_BODY_POINTS_M',
     'HandEye',
     'PickConfig',
     'RobotConfig',
@@ -473,9 +474,10 @@ class RobotSetup:
 
     def to_dict(self) -> dict[str, Any]:
         """
-        Return the setup as the grasp_planner node's parameter tree (tuples become lists):
-        ``dry_run``, then the sections ``robot`` (without dry_run), ``safety``, ``pick``,
-        ``hand_eye``.
+        Return the setup as the grasp_planner node's parameter tree (tuples become lists).
+
+        The tree holds ``dry_run``, then the sections ``robot`` (without dry_run), ``safety``,
+        ``pick``, ``hand_eye``.
         """
         tree: dict[str, Any] = {'dry_run': self.driver.dry_run}
         for key, (name, _) in _SECTIONS.items():
@@ -537,7 +539,8 @@ def load_robot_config(path: str | Path) -> RobotSetup:
 
     values = read_yaml(path, 'the robot config')
     keys = list(values) if isinstance(values, dict) else []
-    node = values[keys[0]] if len(keys) == 1 and keys[0] in ('/**', 'grasp_planner') \
+    node = cast(dict[Any, Any], values)[keys[0]] \
+        if len(keys) == 1 and keys[0] in ('/**', 'grasp_planner') \
         else None
     if not (isinstance(node, dict) and list(node) == ['ros__parameters']):
         got = keys if isinstance(values, dict) else type(values).__name__

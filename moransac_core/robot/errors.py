@@ -37,8 +37,11 @@ class DriverMissingError(RobotError):
 
 
 class CellSetupError(RobotError):
-    """The controller's TCP or payload differs from the configuration (``robot.tcp_offset``,
-    ``robot.payload_kg``); nothing moves until they match, and a reconnect does not help.
+    """
+    The controller's TCP or payload differs from the configuration.
+
+    The settings are ``robot.tcp_offset`` and ``robot.payload_kg``; nothing moves until they
+    match, and a reconnect does not help.
     """
 
 
@@ -47,8 +50,11 @@ class RobotConnectionError(RobotError):
 
 
 class RegistersInUseError(RobotConnectionError):
-    """Another client (a fieldbus adapter, the UR ROS driver) owns the RTDE input registers
-    ur_rtde needs; a reconnect does not help until it is stopped.
+    """
+    Another client owns the RTDE input registers ur_rtde needs.
+
+    Such a client is a fieldbus adapter or the UR ROS driver; a reconnect does not help until
+    it is stopped.
     """
 
 
@@ -81,8 +87,11 @@ class MotionStoppedError(RobotError):
 
 
 class ReleaseError(RobotError):
-    """The object did not leave the cup: the vacuum still reads sealed after the release
-    (and the blow-off); it hangs on the cup until a person takes it off.
+    """
+    The object did not leave the cup.
+
+    The vacuum still reads sealed after the release (and the blow-off); it hangs on the cup
+    until a person takes it off.
     """
 
 

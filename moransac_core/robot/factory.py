@@ -17,9 +17,10 @@ _RTDE_MODULES = ('rtde_control', 'rtde_receive', 'rtde_io')
 
 def _rtde_replaced() -> bool:
     """
-    True when this process holds stand-ins for ur_rtde (a test's fake modules in
-    ``sys.modules``): a worker process would import the real package instead, so the driver
-    runs here.
+    Return True when this process holds stand-ins for ur_rtde.
+
+    The stand-ins are a test's fake modules in ``sys.modules``: a worker process would import
+    the real package instead, so the driver runs here.
     """
     from moransac_core.robot.ur_rtde_robot import _is_compiled
 

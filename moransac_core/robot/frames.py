@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -103,7 +103,11 @@ class FrameTransform(NamedTuple):
 
 
 def tcp_transform(config: FramesConfig, tcp_pose: object) -> FrameTransform:
-    """Base to TCP from the (6,) UR TCP pose (or a (4, 4) ``T_base_tcp``); ValueError if bad."""
+    """
+    Return base to TCP from the (6,) UR TCP pose (or a (4, 4) ``T_base_tcp``).
+
+    ValueError if bad.
+    """
     return FrameTransform(config.base_frame, config.tcp_frame, as_transform(tcp_pose))
 
 
@@ -132,7 +136,8 @@ def grasp_in_base(T_base_tcp: object, T_tcp_cam: object, point_cam: object,
         raise ValueError('grasp: a finite (3,) point and (3, 3) rotation are needed')
     T_cam_grasp = np.eye(4)
     T_cam_grasp[:3, :3], T_cam_grasp[:3, 3] = rotation, point
-    return as_transform(T_base_tcp) @ np.asarray(T_tcp_cam, dtype=float) @ T_cam_grasp
+    return cast(np.ndarray,
+                as_transform(T_base_tcp) @ np.asarray(T_tcp_cam, dtype=float) @ T_cam_grasp)
 
 
 def waypoint_transforms(plan: PickPlan) -> tuple[tuple[str, np.ndarray], ...]:
@@ -142,8 +147,10 @@ def waypoint_transforms(plan: PickPlan) -> tuple[tuple[str, np.ndarray], ...]:
 
 def planned_grasp_in_base(plan: PickPlan) -> np.ndarray:
     """
-    Return the (4, 4) base-frame pose of a planned pick's target: at ``plan.target_base``,
-    with the tool's rotation at contact (z = the approach, x kept from the capture pose).
+    Return the (4, 4) base-frame pose of a planned pick's target.
+
+    The pose is at ``plan.target_base``, with the tool's rotation at contact (z = the
+    approach, x kept from the capture pose).
     """
     T = pose_to_matrix(plan.waypoint('contact').pose)
     T[:3, 3] = plan.target_base

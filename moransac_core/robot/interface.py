@@ -1,6 +1,7 @@
 """
-What a robot backend offers the pick: a TCP pose, linear moves, a suction output, a vacuum
-input and a stop.
+What a robot backend offers the pick.
+
+It offers a TCP pose, linear moves, a suction output, a vacuum input and a stop.
 
 Every method either does what it says or raises a
 :class:`~moransac_core.robot.errors.RobotError`; none returns a failure flag. Moves block until
@@ -89,8 +90,9 @@ class Robot(ABC):
     def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
                            mode: str, force_n: float = 15.0) -> bool:
         """
-        Move linearly toward ``pose`` and stop at the first contact; True when contact
-        stopped the move, False when it reached ``pose`` without one.
+        Move linearly toward ``pose`` and stop at the first contact.
+
+        Return True when contact stopped the move, False when it reached ``pose`` without one.
 
         ``mode`` (one of :data:`CONTACT_MODES` but ``'position'``): ``'vacuum'``, the vacuum
         sensor seals (suction must be on); ``'force'``, the TCP force differs from its value
@@ -109,14 +111,15 @@ class Robot(ABC):
 
     def blow_off(self, on: bool) -> None:
         """
-        Switch the blow-off valve (``RobotConfig.blow_off_output_index``) on or off. A
-        backend without one raises RobotError.
+        Switch the blow-off valve (``RobotConfig.blow_off_output_index``) on or off.
+
+        A backend without one raises RobotError.
         """
         raise RobotError(f'{type(self).__name__} has no blow-off output')
 
     @abstractmethod
     def vacuum_ok(self) -> bool:
-        """True when the vacuum sensor reports a sealed cup."""
+        """Return True when the vacuum sensor reports a sealed cup."""
 
     @abstractmethod
     def stop(self) -> None:
@@ -124,17 +127,20 @@ class Robot(ABC):
 
     def watch_vacuum(self, on: bool) -> None:
         """
-        While on, every move also watches the vacuum sensor (an object is held): a lost seal
-        stops the move and raises VacuumError, instead of being found after the move ends.
-        Backends that cannot watch during a move check it when the move ends.
+        While on, every move also watches the vacuum sensor (an object is held).
+
+        A lost seal stops the move and raises VacuumError, instead of being found after the
+        move ends. Backends that cannot watch during a move check it when the move ends.
         """
         return None
 
     def request_stop(self) -> None:
         """
-        Stop the move in progress, from another thread: it ends with MotionStoppedError, and
-        moves after it are refused the same way until :meth:`clear_stop` (a stop requested
-        between two moves of a pick still ends the pick).
+        Stop the move in progress, from another thread.
+
+        The move ends with MotionStoppedError, and moves after it are refused the same way
+        until :meth:`clear_stop` (a stop requested between two moves of a pick still ends the
+        pick).
 
         Safe to call at any time and from any thread. Backends whose moves cannot be
         interrupted (the simulated arm's are instantaneous) do nothing.

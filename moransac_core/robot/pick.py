@@ -104,7 +104,7 @@ class PickPlan:
     waypoints: tuple[Waypoint, ...]
 
     def waypoint(self, name: str) -> Waypoint:
-        """The waypoint called ``name``."""
+        """Return the waypoint called ``name``."""
         return next(w for w in self.waypoints if w.name == name)
 
 
@@ -201,9 +201,11 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
 
 def _contact_depth(target: np.ndarray, approach: np.ndarray, setup: RobotSetup) -> float:
     """
-    How far past the estimated surface the approach's waypoint lies: ``push_depth_m`` for
-    ``'position'``; else ``contact_overtravel_m``, shortened where the floor is nearer (but
-    never below ``push_depth_m``: what the floor then refuses, it refuses in every mode).
+    Return how far past the estimated surface the approach's waypoint lies.
+
+    That is ``push_depth_m`` for ``'position'``; else ``contact_overtravel_m``, shortened
+    where the floor is nearer (but never below ``push_depth_m``: what the floor then refuses,
+    it refuses in every mode).
     """
     pick, safety = setup.pick, setup.safety
     if pick.contact == 'position':
@@ -245,8 +247,9 @@ class PickController:
     def pick(self, point_cam: object, approach_cam: object, T_base_tcp_capture: object,
              scene: SceneCloud | None = None) -> PickOutcome:
         """
-        Plan, check and run one pick (see the module docstring; ``scene`` as
-        :func:`plan_pick` takes it); never leaves suction on.
+        Plan, check and run one pick; never leaves suction on.
+
+        See the module docstring; ``scene`` as :func:`plan_pick` takes it.
         """
         try:
             plan = plan_pick(point_cam, approach_cam, T_base_tcp_capture, self.setup, scene)

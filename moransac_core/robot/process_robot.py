@@ -1,6 +1,7 @@
 """
-:class:`ProcessRobot`: a :class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot` in a child
-process, so that ur_rtde can freeze or crash only that process.
+:class:`ProcessRobot`: a :class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot` in a child.
+
+The robot runs in a child process, so that ur_rtde can freeze or crash only that process.
 
 Why: ur_rtde's constructors hold the GIL while they connect, so a controller that answers the
 pre-flight probe and then stalls freezes every thread of the process that made them; and an
@@ -47,7 +48,7 @@ import time
 import traceback
 from collections.abc import Callable
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -58,7 +59,7 @@ from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
 
-__all__ = ['ProcessRobot', 'describe_exit']
+__all__ = ['SLACK_S', 'START_TIMEOUT_S', 'DriverFactory', 'ProcessRobot', 'describe_exit']
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +101,7 @@ def describe_exit(code: int | None) -> str:
 class _PipeHandler(logging.Handler):
     """Sends each log record's level, logger name and message to the parent."""
 
-    def __init__(self, send: Callable[[tuple], None], level: int) -> None:
+    def __init__(self, send: Callable[[tuple[Any, ...]], None], level: int) -> None:
         super().__init__(level)
         self._send = send
 
@@ -109,7 +110,7 @@ class _PipeHandler(logging.Handler):
             self._send(('log', record.levelno, record.name, record.getMessage()))
 
 
-def _error_reply(error: RobotError) -> tuple:
+def _error_reply(error: RobotError) -> tuple[Any, ...]:
     """``('raise', class name, message)`` with the nearest class the parent knows."""
     name = next(c.__name__ for c in type(error).__mro__ if c.__name__ in _ERRORS)
     return ('raise', name, str(error))
@@ -117,11 +118,11 @@ def _error_reply(error: RobotError) -> tuple:
 
 def _serve(conn: Connection, config: RobotConfig, safety: SafetyConfig,
            driver: DriverFactory | None, log_level: int) -> None:
-    """The worker: build the robot, answer ``(name, args)`` requests until close or EOF."""
+    """Run the worker: build the robot, answer ``(name, args)`` requests until close or EOF."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     send_lock = threading.Lock()
 
-    def send(message: tuple) -> None:
+    def send(message: tuple[Any, ...]) -> None:
         with send_lock:
             conn.send(message)
 
@@ -194,10 +195,10 @@ class _Worker:
         self.pid: int = process.pid
 
     def alive(self) -> bool:
-        return self.process.is_alive()
+        return bool(self.process.is_alive())
 
-    def exchange(self, what: str, message: tuple, timeout_s: float,
-                 heartbeat_s: float | None = None) -> tuple:
+    def exchange(self, what: str, message: tuple[Any, ...], timeout_s: float,
+                 heartbeat_s: float | None = None) -> tuple[Any, ...]:
         """Send ``message``, return the reply; RobotTimeoutError / RobotConnectionError."""
         try:
             self.conn.send(message)
@@ -206,12 +207,14 @@ class _Worker:
         return self.reply(what, timeout_s, heartbeat_s=heartbeat_s)
 
     def reply(self, what: str, timeout_s: float, why: str | None = None,
-              heartbeat_s: float | None = None) -> tuple:
+              heartbeat_s: float | None = None) -> tuple[Any, ...]:
         """
-        The next reply within ``timeout_s`` (log records on the way are logged); past it the
-        worker is killed and RobotTimeoutError names ``why`` (by default a stalled controller).
-        With ``heartbeat_s`` the worker must also say it is alive (a move's every poll) at
-        least that often: a frozen worker is found in seconds, not at the end of a long move.
+        Return the next reply within ``timeout_s`` (log records on the way are logged).
+
+        Past it the worker is killed and RobotTimeoutError names ``why`` (by default a stalled
+        controller). With ``heartbeat_s`` the worker must also say it is alive (a move's every
+        poll) at least that often: a frozen worker is found in seconds, not at the end of a
+        long move.
         """
         why = why if why is not None else (f'ur_rtde is stuck, as on a controller at {self.ip} '
                                            'that stopped answering')
@@ -241,7 +244,7 @@ class _Worker:
                 if heartbeat_s is not None:
                     stall = time.monotonic() + heartbeat_s
                 continue
-            return message
+            return cast(tuple[Any, ...], message)
 
     def _died(self, what: str) -> RobotConnectionError:
         code = self.end(wait_s=_END_WAIT_S)
@@ -270,7 +273,7 @@ class _Worker:
         except Exception as error:  # reaped by another thread meanwhile
             log.debug('end worker %d: %s', self.pid, error)
         self.conn.close()
-        return process.exitcode
+        return cast('int | None', process.exitcode)
 
 
 class ProcessRobot(CommandGate, Robot):
@@ -294,7 +297,7 @@ class ProcessRobot(CommandGate, Robot):
         self.safety = safety if safety is not None else SafetyConfig()
         self.driver = driver
         #: What dry run withheld, in order: ``(name, args)`` (as UrRtdeRobot records it).
-        self.dry_run_log: list[tuple[str, tuple]] = []
+        self.dry_run_log: list[tuple[str, tuple[Any, ...]]] = []
         self._worker: _Worker | None = None
         self._lock = threading.RLock()
 
@@ -308,9 +311,10 @@ class ProcessRobot(CommandGate, Robot):
     @property
     def connect_deadline_s(self) -> float:
         """
-        The parent's bound on :meth:`connect` once the worker runs: each of the
-        ``1 + connect_retries`` attempts may spend ``connect_timeout_s`` on each of its three
-        constructors and then close what it opened.
+        The parent's bound on :meth:`connect` once the worker runs.
+
+        Each of the ``1 + connect_retries`` attempts may spend ``connect_timeout_s`` on each of
+        its three constructors and then close what it opened.
         """
         cfg = self.config
         attempt = 3 * cfg.connect_timeout_s + self._close_bound_s
@@ -324,7 +328,10 @@ class ProcessRobot(CommandGate, Robot):
 
     @property
     def heartbeat_s(self) -> float:
-        """During a move the worker says it is alive every poll; a gap longer than this (its
+        """
+        The longest silence of a moving worker before it counts as frozen.
+
+        During a move the worker says it is alive every poll; a gap longer than this (its
         three bounded reads of one poll, and some slack) means it froze.
         """
         return 3 * self.config.io_timeout_s + SLACK_S
@@ -332,9 +339,11 @@ class ProcessRobot(CommandGate, Robot):
     def move_deadline_s(self, start: object, target: object, speed_m_s: float,
                         accel_m_s2: float) -> float:
         """
-        The parent's bound on a move: the worker's own bound at the slowest speed scaling it
-        waits for (the move's duration plus the margin, over ``min_speed_scaling``), its
-        reads, the stopL it sends past that bound, its settling.
+        Return the parent's bound on a move.
+
+        The bound covers the worker's own bound at the slowest speed scaling it waits for (the
+        move's duration plus the margin, over ``min_speed_scaling``), its reads, the stopL it
+        sends past that bound, its settling.
         """
         cfg = self.config
         duration = move_duration_s(np.asarray(start, dtype=float),
@@ -409,8 +418,10 @@ class ProcessRobot(CommandGate, Robot):
     @property
     def is_live(self) -> bool:
         """
-        True when connected with motion enabled. Fail-closed: a worker that cannot answer
-        counts as live (the interlocks that ask, such as the hand-eye one, then hold).
+        True when connected with motion enabled.
+
+        Fail-closed: a worker that cannot answer counts as live (the interlocks that ask, such
+        as the hand-eye one, then hold).
         """
         if self.dry_run or self._worker is None:
             return False
@@ -469,8 +480,9 @@ class ProcessRobot(CommandGate, Robot):
 
     def move_linear(self, pose: object, speed_m_s: float, accel_m_s2: float) -> None:
         """
-        Check the move here (SafetyError), then ``moveL`` in the worker, bounded by the move's
-        expected duration from the pose the worker reads first.
+        Check the move here (SafetyError), then ``moveL`` in the worker.
+
+        The move is bounded by its expected duration from the pose the worker reads first.
         """
         target = self._gated_move(pose, speed_m_s, accel_m_s2)
         if target is None:
@@ -484,8 +496,9 @@ class ProcessRobot(CommandGate, Robot):
     def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
                            mode: str, force_n: float = 15.0) -> bool:
         """
-        Check the move here, then :meth:`UrRtdeRobot.move_until_contact` in the worker,
-        bounded as :meth:`move_linear`; True when a contact stopped it.
+        Check the move here, then :meth:`UrRtdeRobot.move_until_contact` in the worker.
+
+        The move is bounded as :meth:`move_linear`; True when a contact stopped it.
         """
         if mode not in ('vacuum', 'force'):
             raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
@@ -515,15 +528,16 @@ class ProcessRobot(CommandGate, Robot):
         self._call('blow-off output', 'blow_off', bool(on))
 
     def watch_vacuum(self, on: bool) -> None:
-        """The worker's move watcher reads the vacuum sensor every poll while on."""
+        """Make the worker's move watcher read the vacuum sensor every poll while on."""
         if self.dry_run or self._worker is None:
             return
         self._call('watch vacuum', 'watch_vacuum', bool(on))
 
     def request_stop(self) -> None:
         """
-        Stop the worker's move in progress (SIGUSR1: its handler sets the move watcher's stop
-        flag, which sends stopL); returns at once, from any thread.
+        Stop the worker's move in progress; returns at once, from any thread.
+
+        The stop is SIGUSR1: its handler sets the move watcher's stop flag, which sends stopL.
         """
         worker = self._worker
         if worker is not None and worker.alive() and not self.dry_run:
@@ -531,8 +545,10 @@ class ProcessRobot(CommandGate, Robot):
                 os.kill(worker.pid, signal.SIGUSR1)
 
     def clear_stop(self) -> None:
-        """Allow the worker's moves again after :meth:`request_stop` (a worker that cannot
-        answer is replaced at the next connect, with no stop pending).
+        """
+        Allow the worker's moves again after :meth:`request_stop`.
+
+        A worker that cannot answer is replaced at the next connect, with no stop pending.
         """
         if self.dry_run or self._worker is None:
             return

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -97,8 +97,9 @@ PATH_SAMPLES = 24
 
 def interpolate_pose(start: np.ndarray, end: np.ndarray, t: float) -> np.ndarray:
     """
-    The TCP pose a fraction ``t`` along a linear move from ``start`` to ``end`` (6,): the
-    position on the segment, the orientation on the shortest rotation between the two
+    Return the TCP pose a fraction ``t`` along a linear move from ``start`` to ``end`` (6,).
+
+    The position is on the segment, the orientation on the shortest rotation between the two
     (spherical interpolation, as the controller's ``moveL`` turns the tool).
     """
     r0, r1 = rotvec_to_matrix(start[3:6]), rotvec_to_matrix(end[3:6])
@@ -145,16 +146,21 @@ def check_waypoints(waypoints: Iterable[tuple[str, object, float, float]],
 
 class CommandGate:
     """
-    What stands between a real arm's backend and its driver: every move checked against
-    ``safety`` first, and in ``dry_run`` every command that moves or switches recorded in
-    ``dry_run_log`` and logged, never sent. A mixin of
+    What stands between a real arm's backend and its driver.
+
+    Every move is checked against ``safety`` first, and in ``dry_run`` every command that
+    moves or switches is recorded in ``dry_run_log`` and logged, never sent. A mixin of
     :class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot` and
     :class:`~moransac_core.robot.process_robot.ProcessRobot`, which set the three attributes.
     """
 
     safety: SafetyConfig
-    dry_run: bool
-    dry_run_log: list[tuple[str, tuple]]
+    dry_run_log: list[tuple[str, tuple[Any, ...]]]
+
+    if TYPE_CHECKING:
+        @property
+        def dry_run(self) -> bool:
+            """Whether commands are recorded instead of sent (a property of the subclasses)."""
 
     def _withheld(self, name: str, *args: object) -> None:
         self.dry_run_log.append((name, args))
@@ -162,7 +168,7 @@ class CommandGate:
 
     def _gated_move(self, pose: object, speed_m_s: float, accel_m_s2: float,
                     ) -> np.ndarray | None:
-        """The checked (6,) target (SafetyError when refused), or None in dry run."""
+        """Return the checked (6,) target (SafetyError when refused), or None in dry run."""
         target = check_pose(pose, self.safety, 'move_linear')
         check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
         if self.dry_run:

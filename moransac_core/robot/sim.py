@@ -14,6 +14,7 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ class SimClock(Clock):
         self.t = float(start_s)
 
     def now(self) -> float:
-        """The fake time, seconds."""
+        """Return the fake time, seconds."""
         return self.t
 
     def sleep(self, seconds: float) -> None:
@@ -62,8 +63,9 @@ class SimClock(Clock):
 @dataclass(frozen=True)
 class SimFaults:
     """
-    Faults a :class:`SimRobot` injects. Move and command counts are 1-based; link faults are
-    one-shot (a reconnect clears them).
+    Faults a :class:`SimRobot` injects.
+
+    Move and command counts are 1-based; link faults are one-shot (a reconnect clears them).
 
     Attributes
     ----------
@@ -135,7 +137,7 @@ class SimRobot(Robot):
         start = PickConfig().observe_pose if start_pose is None else start_pose
         self.pose = np.asarray(start, dtype=float).copy()
         #: Every command received, in order: ``(name, args)``.
-        self.log: list[tuple[str, tuple]] = []
+        self.log: list[tuple[str, tuple[Any, ...]]] = []
         self.suction_on = False
         self.protective_stopped = False
         self._connected = False
@@ -176,7 +178,7 @@ class SimRobot(Robot):
         self._connected = False
 
     def clear_protective_stop(self) -> None:
-        """What a person does on the pendant after a protective stop."""
+        """Do what a person does on the pendant after a protective stop."""
         self.protective_stopped = False
 
     def _link(self) -> None:
@@ -241,9 +243,10 @@ class SimRobot(Robot):
     def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
                            mode: str, force_n: float = 15.0) -> bool:
         """
-        See :meth:`Robot.move_until_contact`: with ``surface_z_m`` the move stops where its
-        path first reaches the surface, with an object there (True); else it ends at
-        ``pose``, where the cup touches (False).
+        See :meth:`Robot.move_until_contact`.
+
+        With ``surface_z_m`` the move stops where its path first reaches the surface, with an
+        object there (True); else it ends at ``pose``, where the cup touches (False).
         """
         if mode not in ('vacuum', 'force'):
             raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")

@@ -67,7 +67,8 @@ from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
 
-__all__ = ['UrRtdeRobot', 'import_rtde', 'probe_controller', 'rotation_angle', 'safety_error']
+__all__ = ['DASHBOARD_PORT', 'RTDE_PORT', 'UrRtdeRobot', 'dashboard_command', 'import_rtde',
+           'probe_controller', 'rotation_angle', 'safety_error']
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +126,7 @@ def import_rtde() -> tuple[ModuleType, ModuleType, ModuleType]:
 
 
 def _is_compiled(module: ModuleType) -> bool:
-    """True for a compiled extension module (the real ur_rtde), not a test's fake."""
+    """Return True for a compiled extension module (the real ur_rtde), not a test's fake."""
     path = getattr(module, '__file__', None) or ''
     return path.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES))
 
@@ -161,8 +162,9 @@ def probe_controller(ip: str, timeout_s: float, dashboard: bool = False) -> None
 
 def dashboard_command(ip: str, command: str, timeout_s: float) -> str:
     """
-    Send one command to the controller's dashboard server (port 29999) and return its
-    answer line, within ``timeout_s`` for the connect and each read (pure Python: no
+    Send one command to the controller's dashboard server (port 29999), return its answer.
+
+    The answer line comes within ``timeout_s`` for the connect and each read (pure Python: no
     ur_rtde object to leave behind).
     """
     try:
@@ -178,22 +180,25 @@ def dashboard_command(ip: str, command: str, timeout_s: float) -> str:
 
 def _socket_error(what: str, timeout_s: float, error: OSError, hang_note: str = '',
                   ) -> RobotConnectionError:
-    """The robot error of a failed socket exchange: a timeout, or a refused or lost link."""
+    """Return the robot error of a failed socket exchange: a timeout, or a refused or lost link."""
     if isinstance(error, TimeoutError):
         return RobotTimeoutError(f'{what}: no answer within {timeout_s:.3g} s{hang_note}')
     return RobotConnectionError(f'{what}: {error.strerror or error}')
 
 
 def rotation_angle(pose_a: np.ndarray, pose_b: np.ndarray) -> float:
-    """The angle (rad) between the orientations of two (6,) UR poses: their rotation vectors
-    compared as rotations (a tool straight down reads [pi, 0, 0] or [-pi, 0, 0] alike).
+    """
+    Return the angle (rad) between the orientations of two (6,) UR poses.
+
+    Their rotation vectors are compared as rotations (a tool straight down reads [pi, 0, 0]
+    or [-pi, 0, 0] alike).
     """
     relative = rotvec_to_matrix(pose_a[3:6]).T @ rotvec_to_matrix(pose_b[3:6])
     return math.acos(max(-1.0, min(1.0, (float(np.trace(relative)) - 1.0) / 2.0)))
 
 
 def safety_error(what: str, bits: int) -> ProtectiveStopError | None:
-    """The typed error of ``getSafetyStatusBits`` ``bits`` that stop the arm, or None."""
+    """Return the typed error of ``getSafetyStatusBits`` ``bits`` that stop the arm, or None."""
     for bit, kind, why in _STOP_BITS:
         if bits >> bit & 1:
             return kind(f'{what}: {why}')
@@ -227,7 +232,7 @@ class UrRtdeRobot(CommandGate, Robot):
         self.config = config if config is not None else RobotConfig(backend='ur_rtde')
         self.safety = safety if safety is not None else SafetyConfig()
         #: What dry run withheld, in order: ``(name, args)``.
-        self.dry_run_log: list[tuple[str, tuple]] = []
+        self.dry_run_log: list[tuple[str, tuple[Any, ...]]] = []
         self._control: Any = None
         self._receive: Any = None
         self._io: Any = None
@@ -271,6 +276,7 @@ class UrRtdeRobot(CommandGate, Robot):
                  on_late: Callable[[Any], None] | None = None, track: bool = True) -> Any:
         """
         Run ``fn(*args)`` in a daemon thread; raise RobotTimeoutError past ``timeout_s``.
+
         With ``track`` (a call on an open interface) an abandoned thread is remembered, so
         that :meth:`close` lets it return before disconnecting under it.
         """
@@ -306,7 +312,7 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def _call(self, what: str, fn: Callable[..., Any], *args: Any,
               timeout_s: float | None = None) -> Any:
-        """A bounded call on an open interface, its failures diagnosed."""
+        """Make a bounded call on an open interface, its failures diagnosed."""
         if self._broken:
             raise RobotConnectionError(f'{what}: the link to {self.config.ip} is broken; '
                                        'reconnect')
@@ -319,7 +325,7 @@ class UrRtdeRobot(CommandGate, Robot):
             raise self._diagnose(what, error) from error
 
     def _diagnose(self, what: str, error: BaseException | None) -> RobotError:
-        """The clearest exception for a failed or refused call."""
+        """Return the clearest exception for a failed or refused call."""
         receive = self._receive
         try:
             bits = int(receive.getSafetyStatusBits()) if receive is not None else 0
@@ -397,7 +403,7 @@ class UrRtdeRobot(CommandGate, Robot):
             return
         control = control_mod.RTDEControlInterface
         if cfg.use_external_control_urcap:
-            args: tuple = (cfg.ip, cfg.rtde_frequency_hz, control.FLAG_USE_EXT_UR_CAP,
+            args: tuple[Any, ...] = (cfg.ip, cfg.rtde_frequency_hz, control.FLAG_USE_EXT_UR_CAP,
                            cfg.ur_cap_port)
         else:
             args = (cfg.ip, cfg.rtde_frequency_hz)
@@ -411,7 +417,7 @@ class UrRtdeRobot(CommandGate, Robot):
         self._start_watchdog()
 
     def _control_call(self, what: str, name: str, *args: Any) -> Any:
-        """A bounded call of the control interface's ``name``, one command at a time."""
+        """Make a bounded call of the control interface's ``name``, one command at a time."""
         method, lock = getattr(self._need('control'), name), self._control_lock
 
         def locked(*values: Any) -> Any:
@@ -422,8 +428,9 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def _check_cell(self) -> None:
         """
-        Compare (or, with ``cell_check: set``, first send) the controller's TCP offset and
-        payload with the configuration; CellSetupError on a mismatch.
+        Compare the controller's TCP offset and payload with the configuration.
+
+        With ``cell_check: set`` they are first sent; CellSetupError on a mismatch.
         """
         cfg = self.config
         if cfg.cell_check == 'off':
@@ -461,7 +468,7 @@ class UrRtdeRobot(CommandGate, Robot):
                  'not reported' if payload is None else f'{payload:.3f} kg')
 
     def _read_payload(self) -> float | None:
-        """The controller's payload mass, or None where its RTDE does not report it."""
+        """Return the controller's payload mass, or None where its RTDE does not report it."""
         receive = self._need('receive')
         getter = getattr(receive, 'getPayload', None)
         if getter is None:
@@ -561,7 +568,7 @@ class UrRtdeRobot(CommandGate, Robot):
         return bool(self._call('vacuum input', self._vacuum_reading, receive))
 
     def _vacuum_reading(self, receive: Any) -> bool:
-        """The sensor's reading on ``receive`` (unbounded: the caller bounds it)."""
+        """Return the sensor's reading on ``receive`` (unbounded: the caller bounds it)."""
         cfg = self.config
         if cfg.vacuum_input == 'digital':
             bits = int(receive.getActualDigitalInputBits())
@@ -580,8 +587,11 @@ class UrRtdeRobot(CommandGate, Robot):
             return False
 
     def protective_stopped(self) -> bool:
-        """True while any safety-status bit but normal and reduced mode is set (a protective,
-        safeguard or emergency stop, a violation, a fault, recovery mode).
+        """
+        Return True while any safety-status bit but normal and reduced mode is set.
+
+        Such a bit is a protective, safeguard or emergency stop, a violation, a fault, recovery
+        mode.
         """
         receive = self._need('receive')
         bits = int(self._call('getSafetyStatusBits', receive.getSafetyStatusBits))
@@ -593,9 +603,10 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def request_stop(self) -> None:
         """
-        Stop the move in progress from another thread (the node's ``~/stop``): the move's
-        watcher sends ``stopL`` and raises MotionStoppedError; later moves are refused
-        (MotionStoppedError, nothing sent) until :meth:`clear_stop`.
+        Stop the move in progress from another thread (the node's ``~/stop``).
+
+        The move's watcher sends ``stopL`` and raises MotionStoppedError; later moves are
+        refused (MotionStoppedError, nothing sent) until :meth:`clear_stop`.
         """
         self._stop_requested.set()
 
@@ -620,11 +631,13 @@ class UrRtdeRobot(CommandGate, Robot):
     def move_until_contact(self, pose: object, speed_m_s: float, accel_m_s2: float,
                            mode: str, force_n: float = 15.0) -> bool:
         """
-        See :meth:`Robot.move_until_contact`: an asynchronous ``moveL`` whose watcher also
-        reads the vacuum sensor (``'vacuum'``) or ``getActualTCPForce`` (``'force'``, its
-        change from the first reading of the move) every poll, and sends ``stopL`` at the
-        contact. A seal already made before the move started is refused (VacuumError: the
-        cup is blocked or the sensor is wired wrongly), since it would stop nothing.
+        See :meth:`Robot.move_until_contact`.
+
+        An asynchronous ``moveL`` whose watcher also reads the vacuum sensor (``'vacuum'``) or
+        ``getActualTCPForce`` (``'force'``, its change from the first reading of the move)
+        every poll, and sends ``stopL`` at the contact. A seal already made before the move
+        started is refused (VacuumError: the cup is blocked or the sensor is wired wrongly),
+        since it would stop nothing.
         """
         if mode not in ('vacuum', 'force'):
             raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
@@ -632,8 +645,10 @@ class UrRtdeRobot(CommandGate, Robot):
 
     def _move(self, pose: object, speed_m_s: float, accel_m_s2: float,
               contact: tuple[str, float] | None) -> bool:
-        """The checked, watched ``moveL`` of :meth:`move_linear` and
-        :meth:`move_until_contact`; True when a contact stopped it.
+        """
+        Run the checked, watched ``moveL`` of :meth:`move_linear` and :meth:`move_until_contact`.
+
+        Return True when a contact stopped it.
         """
         target = self._gated_move(pose, speed_m_s, accel_m_s2)
         if target is None:
@@ -676,8 +691,10 @@ class UrRtdeRobot(CommandGate, Robot):
     def _watch_move(self, target: np.ndarray, duration_s: float,
                     contact: tuple[str, float] | None = None) -> bool:
         """
-        Poll an asynchronous move until the TCP is steady at ``target`` (False) or, with
-        ``contact`` (``(mode, force_n)``), until the contact, where it is stopped (True).
+        Poll an asynchronous move until the TCP is steady at ``target`` or until the contact.
+
+        It returns False at ``target`` or, with ``contact`` (``(mode, force_n)``), True at the
+        contact, where it is stopped.
 
         The move may take ``duration_s`` stretched by the controller's speed scaling (the
         slider times its own scaling: ``getSpeedScalingCombined``, read every poll and
@@ -697,7 +714,7 @@ class UrRtdeRobot(CommandGate, Robot):
         sense_vacuum = self._watching_vacuum or mode == 'vacuum'
         tare: np.ndarray | None = None
 
-        def read() -> tuple[int, list, float, bool | None, list | None, int]:
+        def read() -> tuple[int, list[float], float, bool | None, list[float] | None, int]:
             # One bounded call (one thread) for the whole poll: the receive interface's
             # cached state.
             return (int(receive.getSafetyStatusBits()), list(receive.getActualTCPPose()),
@@ -815,9 +832,10 @@ class UrRtdeRobot(CommandGate, Robot):
     def _confirm_output(self, what: str, setter: Callable[..., Any], level: bool,
                         index: int) -> None:
         """
-        Wait until ``getActualDigitalOutputBits`` shows output ``index`` at ``level``
-        (``_SETTLE_PERIODS`` RTDE periods), sending it once more if not; RobotError if it
-        still does not.
+        Wait until ``getActualDigitalOutputBits`` shows output ``index`` at ``level``.
+
+        The wait is ``_SETTLE_PERIODS`` RTDE periods, sending it once more if not; RobotError
+        if it still does not.
         """
         cfg = self.config
         bit = index + (16 if cfg.suction_output == 'tool' else 0)
@@ -859,8 +877,10 @@ class UrRtdeRobot(CommandGate, Robot):
         self._control_call('stopL', 'stopL', self.config.stop_accel_m_s2)
 
     def _safety_holds_arm(self) -> bool:
-        """True when a stopping safety-status bit is set (False when unreadable: stopL is
-        tried then).
+        """
+        Return True when a stopping safety-status bit is set.
+
+        False when unreadable: stopL is tried then.
         """
         receive = self._receive
         if receive is None or self._broken:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import colorsys
+from typing import cast
 
 import numpy as np
 
 from moransac_core.synthetic.objects import Texture
+
+__all__ = ['Colour', 'plain_surface', 'random_colour', 'random_texture', 'table_appearance']
 
 Colour = tuple[float, float, float]
 
@@ -48,21 +51,22 @@ def table_appearance(rng: np.random.Generator) -> tuple[Colour, Texture]:
     style = rng.choice(['wood', 'grey', 'white'])
     if style == 'wood':
         base = np.array([0.55, 0.36, 0.2]) * rng.uniform(0.7, 1.2)
-        grain = tuple(float(c) for c in np.clip(base * 0.7, 0, 1))
+        grain = cast(Colour, tuple(float(c) for c in np.clip(base * 0.7, 0, 1)))
         texture = Texture('stripes', grain, rng.uniform(0.2, 0.5), rng.uniform(15, 50),
                           _unit(np.array([1.0, rng.normal(0, 0.1), 0.0])))
-        return tuple(float(c) for c in np.clip(base, 0, 1)), texture
+        return cast(Colour, tuple(float(c) for c in np.clip(base, 0, 1))), texture
     level = rng.uniform(0.45, 0.65) if style == 'grey' else rng.uniform(0.75, 0.9)
     tint = rng.uniform(-0.03, 0.03, size=3)
-    colour = tuple(float(c) for c in np.clip(level + tint, 0, 1))
-    texture = Texture('blotches', tuple(float(c) for c in np.clip(np.array(colour) * 0.85, 0, 1)),
-                      0.3, rng.uniform(5, 15), _unit(rng.normal(size=3)))
+    colour = cast(Colour, tuple(float(c) for c in np.clip(level + tint, 0, 1)))
+    grey = cast(Colour, tuple(float(c) for c in np.clip(np.array(colour) * 0.85, 0, 1)))
+    texture = Texture('blotches', grey, 0.3, rng.uniform(5, 15), _unit(rng.normal(size=3)))
     return colour, texture
 
 
 def plain_surface(rng: np.random.Generator, lo: float, hi: float) -> tuple[Colour, Texture]:
     """Return a nearly grey colour of brightness in [lo, hi] with faint blotches (floor, wall)."""
     level = rng.uniform(lo, hi)
-    colour = tuple(float(c) for c in np.clip(level + rng.uniform(-0.05, 0.05, size=3), 0, 1))
-    return colour, Texture('blotches', tuple(float(c) * 0.9 for c in colour), 0.3, 3.0,
-                           _unit(rng.normal(size=3)))
+    colour = cast(Colour, tuple(float(c) for c in np.clip(level + rng.uniform(-0.05, 0.05, size=3),
+                                                          0, 1)))
+    return colour, Texture('blotches', cast(Colour, tuple(float(c) * 0.9 for c in colour)), 0.3,
+                           3.0, _unit(rng.normal(size=3)))

@@ -10,6 +10,8 @@ from moransac_core.synthetic.obb import obb_overlaps
 from moransac_core.synthetic.poses import look_at, rot_z
 from moransac_core.synthetic.scene import Scene
 
+__all__ = ['camera_tilt_deg', 'intrinsics', 'orbit_pose', 'sample_camera_pose']
+
 _EYE_CLEARANCE_M = 0.08  # the camera keeps this far from every object's bounding box
 
 
@@ -29,9 +31,11 @@ def camera_tilt_deg(T_world_cam: np.ndarray) -> float:
 def orbit_pose(target: np.ndarray, tilt_rad: float, distance_m: float, azimuth_rad: float,
                roll_rad: float = 0.0) -> np.ndarray:
     """
-    ``T_world_cam`` of a camera ``distance_m`` from ``target`` (3,), looking at it from
-    ``tilt_rad`` off vertical at ``azimuth_rad`` (from +x, counter-clockwise), image top
-    away from the eye's side, rolled by ``roll_rad`` about the optical axis.
+    Return ``T_world_cam`` of a camera ``distance_m`` from ``target`` (3,), looking at it.
+
+    The camera looks at ``target`` from ``tilt_rad`` off vertical at ``azimuth_rad`` (from +x,
+    counter-clockwise), image top away from the eye's side, rolled by ``roll_rad`` about the
+    optical axis.
     """
     offset = np.array([np.sin(tilt_rad) * np.cos(azimuth_rad),
                        np.sin(tilt_rad) * np.sin(azimuth_rad), np.cos(tilt_rad)])

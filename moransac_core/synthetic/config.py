@@ -11,6 +11,8 @@ from dataclasses import dataclass, fields
 
 from moransac_core.errors import ConfigError
 
+__all__ = ['CONFIG_KINDS', 'SCENE_KINDS', 'SyntheticConfig']
+
 SCENE_KINDS = ('sparse', 'mixed', 'dense', 'rows')
 """The scene kinds ``generate_scene`` can build (see ``kinds.py`` for what each looks like)."""
 

@@ -19,6 +19,11 @@ from moransac_core.synthetic.config import SyntheticConfig
 from moransac_core.synthetic.render import render_frame
 from moransac_core.synthetic.scene import Scene, generate_scene
 
+__all__ = [
+    'ODD_KINDS', 'ODD_KIND_WEIGHTS', 'frame_name', 'generate_frame', 'series_kind', 'series_scene',
+    'write_synthetic',
+]
+
 ODD_KINDS = ('mixed', 'sparse', 'rows')
 """Kinds of odd-index frames of a series, drawn with ``ODD_KIND_WEIGHTS``."""
 ODD_KIND_WEIGHTS = (0.5, 0.2, 0.3)
@@ -30,7 +35,7 @@ def frame_name(seed: int, index: int) -> str:
 
 
 def series_kind(index: int, rng: np.random.Generator, config: SyntheticConfig) -> str:
-    """The kind of frame ``index``: dense on even indices, so half of any series is dense."""
+    """Return the kind of frame ``index``: dense on even indices, so half of a series is dense."""
     if config.kind != 'series':
         return config.kind
     if index % 2 == 0:

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+__all__ = ['KIND_SPECS', 'ROW_GAP_M', 'KindSpec', 'Range']
+
 Range = tuple[float, float]
 
 

@@ -17,6 +17,12 @@ from moransac_core.synthetic.obb import BOX_CORNER_SIGNS, obb_corners, obb_overl
 from moransac_core.synthetic.objects import SceneObject
 from moransac_core.synthetic.poses import make_transform, rot_y, rot_z
 
+__all__ = [
+    'CONTACT_CLEARANCE_M', 'LEAN_GAP_M', 'Layout', 'MakeBox', 'find_compact', 'find_random',
+    'grid_boxes', 'is_upright', 'leaning_pose', 'moved', 'place_group', 'place_leaning',
+    'place_stacked', 'top_height_m',
+]
+
 CONTACT_CLEARANCE_M = -2e-4
 """Clearance for placements that touch by design (stacked, leaning): contact is allowed."""
 
@@ -27,7 +33,7 @@ _EDGE_MARGIN_M = 0.01  # objects keep this far from the table edge
 
 
 def is_upright(obj: SceneObject) -> bool:
-    """True when the object's z axis is world up (its top face is horizontal)."""
+    """Return True when the object's z axis is world up (its top face is horizontal)."""
     return bool(obj.T_world_obj[2, 2] > 1 - 1e-9)
 
 
@@ -52,7 +58,7 @@ class Layout:
 
     def is_free(self, centre: np.ndarray, axes: np.ndarray, half: np.ndarray,
                 clearance_m: float) -> bool:
-        """True when the box is on the table and keeps ``clearance_m`` from every object."""
+        """Return True when the box is on the table and keeps ``clearance_m`` from every object."""
         return bool(self.free_at(np.asarray(centre)[None], axes, half, clearance_m)[0])
 
     def free_at(self, centres: np.ndarray, axes: np.ndarray, half: np.ndarray,
@@ -63,7 +69,7 @@ class Layout:
         extent = np.abs(corners[:, :2]).max(axis=0)
         inside = np.all(np.abs(centres[:, :2]) + extent <= self.table_half_m - _EDGE_MARGIN_M,
                         axis=1)
-        ok = low & inside
+        ok: np.ndarray = low & inside
         if ok.any() and len(self._centres):
             hits = obb_overlaps(centres[ok], axes, half + clearance_m,
                                 self._centres, self._axes, self._halves)

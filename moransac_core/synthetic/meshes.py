@@ -15,6 +15,11 @@ import numpy as np
 
 from moransac_core.synthetic.objects import SceneObject, mug_handle
 
+__all__ = [
+    'Mesh', 'bowl_mesh', 'box_mesh', 'cylinder_mesh', 'mug_mesh', 'object_mesh', 'plane_mesh',
+    'revolve',
+]
+
 
 @dataclass(frozen=True)
 class Mesh:
@@ -53,6 +58,8 @@ def _part(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndarray, segm
 
 def _grid_triangles(rows: int, cols: int, wrap: bool) -> np.ndarray:
     """Triangles of a rows x cols vertex grid (row-major), optionally closed along columns."""
+    r: np.ndarray
+    c: np.ndarray
     r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols if wrap else cols - 1), indexing='ij')
     r, c = r.ravel(), c.ravel()
     c1 = (c + 1) % cols
@@ -84,7 +91,7 @@ def _disc(radius: float, z: float, up: bool, n_segments: int, segment: int) -> M
 
 
 def _unit_box() -> Mesh:
-    """The box ``[-1/2, 1/2]^2 x [0, 1]``; segments ``+x, -x, +y, -y, top, bottom``."""
+    """Build the box ``[-1/2, 1/2]^2 x [0, 1]``; segments ``+x, -x, +y, -y, top, bottom``."""
     faces = [  # (normal, four corners counter-clockwise seen from outside)
         ((1, 0, 0), [(1, -1, 0), (1, 1, 0), (1, 1, 2), (1, -1, 2)]),
         ((-1, 0, 0), [(-1, 1, 0), (-1, -1, 0), (-1, -1, 2), (-1, 1, 2)]),
@@ -110,14 +117,14 @@ def box_mesh(dx: float, dy: float, dz: float) -> Mesh:
 
 
 def plane_mesh(dx: float, dy: float) -> Mesh:
-    """A rectangle in the object xy plane, normal +z; one segment."""
+    """Build a rectangle in the object xy plane, normal +z; one segment."""
     corners = np.array([[-dx / 2, -dy / 2, 0], [dx / 2, -dy / 2, 0],
                         [dx / 2, dy / 2, 0], [-dx / 2, dy / 2, 0]], float)
     return _part(corners, np.tile([0.0, 0.0, 1.0], (4, 1)), np.array([[0, 1, 2], [0, 2, 3]]), 0)
 
 
 def cylinder_mesh(radius: float, height: float, n_segments: int) -> Mesh:
-    """A closed can: segments ``top, bottom`` (planar caps) and ``side`` (curved)."""
+    """Build a closed can: segments ``top, bottom`` (planar caps) and ``side`` (curved)."""
     side = revolve(np.array([[radius, 0.0], [radius, height]]), np.array([[1.0, 0.0]] * 2),
                    n_segments, 2)
     return _concat([_disc(radius, height, True, n_segments, 0),
@@ -126,7 +133,7 @@ def cylinder_mesh(radius: float, height: float, n_segments: int) -> Mesh:
 
 def bowl_mesh(radius: float, height: float, wall: float, n_segments: int) -> Mesh:
     """
-    A half-ellipsoid bowl on a flat foot: segments ``foot`` (planar) and ``surface``.
+    Build a half-ellipsoid bowl on a flat foot: segments ``foot`` (planar) and ``surface``.
 
     The outer shell, rim and inner shell together are the one curved ``surface`` segment.
     """
@@ -156,7 +163,7 @@ def bowl_mesh(radius: float, height: float, wall: float, n_segments: int) -> Mes
 
 def mug_mesh(radius: float, height: float, wall: float, n_segments: int) -> Mesh:
     """
-    A mug with a ring handle on +x: segments ``bottom``, ``inner_bottom`` and ``surface``.
+    Build a mug with a ring handle on +x: segments ``bottom``, ``inner_bottom``, ``surface``.
 
     Outer wall, rim, inner wall and handle together are the one curved ``surface`` segment.
     """
@@ -177,7 +184,7 @@ def mug_mesh(radius: float, height: float, wall: float, n_segments: int) -> Mesh
 
 
 def _handle(radius: float, height: float, n_tube: int) -> Mesh:
-    """A torus section in the xz plane whose ends sink into the mug wall."""
+    """Build a torus section in the xz plane whose ends sink into the mug wall."""
     x_ring, ring, tube = mug_handle(radius, height)
     reach = np.arccos(np.clip((radius - tube - x_ring) / ring, -1.0, 1.0))
     beta = np.linspace(-reach, reach, 2 * n_tube)[:, None]

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+
+__all__ = ['BOX_CORNER_SIGNS', 'obb_corners', 'obb_overlaps']
 
 # the nine edge-edge axes a_i x b_j, with the index pairs the test needs
 _I = np.repeat(np.arange(3), 3)
@@ -48,9 +52,9 @@ def obb_overlaps(
     rb = b[:, _J1] * absR[:, _I, _J2] + b[:, _J2] * absR[:, _I, _J1]
     lhs = np.abs(t[..., _I2] * R[:, _I1, _J] - t[..., _I1] * R[:, _I2, _J])  # (K, M, 9)
     separated |= np.any(lhs > ra + rb, axis=2)
-    return ~separated[0] if single else ~separated
+    return cast('np.ndarray', ~separated[0] if single else ~separated)
 
 
 def obb_corners(centre: np.ndarray, axes: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Return the 8 corners (8, 3) of an oriented box."""
-    return centre + (BOX_CORNER_SIGNS * half) @ axes.T
+    return cast('np.ndarray', centre + (BOX_CORNER_SIGNS * half) @ axes.T)

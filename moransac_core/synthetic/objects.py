@@ -12,6 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+__all__ = [
+    'CURVED_LABEL_OFFSET', 'OBJECT_KINDS', 'PLACEMENTS', 'SEGMENT_TEMPLATES', 'SceneObject',
+    'Segment', 'Texture', 'is_curved_label', 'local_bounds', 'mug_handle',
+]
+
 CURVED_LABEL_OFFSET = 10000
 """Curved segments (cylinder sides, bowls, mugs) get labels above this; planar ones below."""
 
@@ -132,5 +137,5 @@ def local_bounds(kind: str, size_m: tuple[float, ...]) -> tuple[np.ndarray, np.n
 
 
 def is_curved_label(labels: np.ndarray | int) -> np.ndarray | bool:
-    """True where a label belongs to a curved segment (labels above ``CURVED_LABEL_OFFSET``)."""
+    """Return True where a label is of a curved segment (labels above ``CURVED_LABEL_OFFSET``)."""
     return np.asarray(labels) > CURVED_LABEL_OFFSET

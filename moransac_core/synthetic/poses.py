@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+
+__all__ = ['look_at', 'make_transform', 'rot_x', 'rot_y', 'rot_z', 'transform_points']
 
 
 def rot_x(angle_rad: float) -> np.ndarray:
@@ -33,7 +37,7 @@ def make_transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply T (4, 4) to (N, 3) points."""
-    return points @ T[:3, :3].T + T[:3, 3]
+    return cast('np.ndarray', points @ T[:3, :3].T + T[:3, 3])
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:

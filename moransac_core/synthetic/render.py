@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, cast
 
 import numpy as np
 
@@ -23,6 +24,8 @@ from moransac_core.synthetic.objects import SEGMENT_TEMPLATES
 from moransac_core.synthetic.scene import Scene
 from moransac_core.synthetic.sensor import apply_depth_sensor, incidence_cosine, pixel_rays
 from moransac_core.synthetic.shading import Lighting, sample_lighting, shade
+
+__all__ = ['RayHits', 'camera_rays', 'cast_camera_rays', 'render_frame', 'render_hits']
 
 _SURFACE_OFFSET_M = 2e-4  # start of secondary rays above the surface, against self-hits
 
@@ -35,7 +38,7 @@ class _Geometry:
     Each table has one extra last row, at index ``n_triangles``, that stands for a missed ray.
     """
 
-    raycaster: object
+    raycaster: Any
     n_triangles: int
     labels: np.ndarray  # (T + 1,) segment label
     objects: np.ndarray  # (T + 1,) object id
@@ -87,8 +90,8 @@ def _build(scene: Scene, T_cam_world: np.ndarray, n_segments: int) -> _Geometry:
         curved.append(np.array([c for _, c in SEGMENT_TEMPLATES[obj.kind]], bool)[mesh.segments])
     raycaster = o3d.t.geometry.RaycastingScene()
     raycaster.add_triangles(
-        o3d.core.Tensor(np.concatenate(vertices).astype(np.float32)),
-        o3d.core.Tensor(np.concatenate(triangles).astype(np.uint32)),
+        o3d.core.Tensor(np.concatenate(vertices).astype(np.float32)),  # type: ignore[call-overload]
+        o3d.core.Tensor(np.concatenate(triangles).astype(np.uint32)),  # type: ignore[call-overload]
     )
     corner_normals = np.concatenate([*normals, np.zeros((1, 3, 3))]).astype(np.float32)
     return _Geometry(
@@ -146,12 +149,13 @@ def cast_camera_rays(geometry: _Geometry, K: np.ndarray, shape: tuple[int, int])
 
 
 def _shadowed(geometry: _Geometry, hits: RayHits, towards_light: np.ndarray) -> np.ndarray:
-    """True (H * W,) where a ray from the hit point towards the light meets any surface."""
+    """Return True (H * W,) where a ray from the hit point towards the light meets a surface."""
     rays = np.empty((len(hits.hit), 6), np.float32)
     np.multiply(hits.normals_cam, np.float32(_SURFACE_OFFSET_M), out=rays[:, :3])
     rays[:, :3] += hits.points_cam
     rays[:, 3:] = towards_light
-    return geometry.raycaster.test_occlusions(_tensor(rays)).numpy().astype(bool)
+    return cast('np.ndarray',
+                geometry.raycaster.test_occlusions(_tensor(rays)).numpy().astype(bool))
 
 
 def render_hits(scene: Scene, T_world_cam: np.ndarray, K: np.ndarray, config: SyntheticConfig,

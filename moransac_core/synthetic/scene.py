@@ -8,6 +8,7 @@ camera; ``camera.sample_camera_pose`` picks one and ``render.render_frame`` draw
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any, cast
 
 import numpy as np
 
@@ -39,14 +40,17 @@ from moransac_core.synthetic.objects import (
 )
 from moransac_core.synthetic.poses import make_transform, rot_y, rot_z
 
+__all__ = ['Scene', 'generate_scene', 'pick_kind']
+
 _TABLE_THICKNESS_M = 0.03
 
 
 @dataclass
 class Scene:
     """
-    A tabletop scene: movable ``objects`` (ids 1..) and ``surroundings`` (table, floor, wall;
-    id 0), all with fixed segment labels.
+    A tabletop scene: movable ``objects`` and ``surroundings``, all with fixed segment labels.
+
+    The ``objects`` have ids 1..; the ``surroundings`` (table, floor, wall) id 0.
 
     Attributes
     ----------
@@ -120,13 +124,14 @@ class _ObjectFactory:
         """Mostly aligned with the scene's dominant yaw (tidy packing), sometimes random."""
         if self.rng.uniform() < 0.6:
             quarter = int(self.rng.integers(4))
-            return self.dominant_yaw + quarter * np.pi / 2 + np.deg2rad(self.rng.normal(0, 2))
+            yaw = self.dominant_yaw + quarter * np.pi / 2 + np.deg2rad(self.rng.normal(0, 2))
+            return cast(float, yaw)
         return self.rng.uniform(0.0, 2 * np.pi)
 
     def box(self, size_m: tuple[float, float, float], T: np.ndarray,
             colour: tuple[float, float, float] | None = None,
             texture: Texture | None = None) -> SceneObject:
-        """A box; without a colour it sometimes repeats the previous box's look."""
+        """Make a box; without a colour it sometimes repeats the previous box's look."""
         if colour is None:
             if self._last_box is not None and self.rng.uniform() < 0.3:
                 colour, texture = self._last_box.colour, self._last_box.texture
@@ -148,13 +153,13 @@ class _ObjectFactory:
         return dx, dy, dz
 
     def round_object(self, kind: str, scale: float = 1.0) -> SceneObject:
-        """An upright or lying cylinder, a bowl or a mug at the origin."""
+        """Make an upright or lying cylinder, a bowl or a mug at the origin."""
         rng, spec = self.rng, self.spec
         yaw = rng.uniform(0.0, 2 * np.pi)
         if kind == 'cylinder':
             radius = rng.uniform(*spec.cylinder_radius_m) * scale
             height = rng.uniform(*spec.cylinder_height_m)
-            size = (radius, height)
+            size: tuple[float, ...] = (radius, height)
         elif kind == 'bowl':
             radius = rng.uniform(*spec.bowl_radius_m) * scale
             height = radius * rng.uniform(0.4, 0.6)
@@ -186,7 +191,7 @@ class _ObjectFactory:
         if self.rng.uniform() < 0.75 or min(dx, dy) < 0.05:
             size = (dx * self.rng.uniform(0.4, 1.0), dy * self.rng.uniform(0.4, 1.0),
                     self.box_size()[2])
-            size = tuple(max(s, 0.015) for s in size)
+            size = cast('tuple[float, float, float]', tuple(max(s, 0.015) for s in size))
             support_yaw = np.arctan2(support.T_world_obj[1, 0], support.T_world_obj[0, 0])
             yaw = (support_yaw + np.deg2rad(self.rng.normal(0, 4))
                    if self.rng.uniform() < 0.6 else self.rng.uniform(0, 2 * np.pi))
@@ -199,7 +204,7 @@ class _ObjectFactory:
         return replace(obj, T_world_obj=upright, placement='stacked')
 
     def grid(self, group_id: int) -> list[SceneObject]:
-        """A rows x columns grid of equal-height boxes with 1-4 mm gaps (coplanar tops)."""
+        """Make a rows x columns grid of equal-height boxes with 1-4 mm gaps (coplanar tops)."""
         rng, spec = self.rng, self.spec
         n_rows = int(rng.integers(spec.row_rows[0], spec.row_rows[1] + 1))
         lo, hi = spec.row_box_edge_m
@@ -215,7 +220,7 @@ class _ObjectFactory:
         depths = [_log_uniform(rng, lo, hi) for _ in range(n_rows)]
         gaps_y = list(rng.uniform(*ROW_GAP_M, size=n_rows - 1))
         scheme = rng.choice(['all', 'row', 'pairs'], p=[0.45, 0.3, 0.25])
-        looks: list[tuple] = []
+        looks: list[tuple[Any, ...]] = []
         group_look = (random_colour(rng), random_texture(rng, 'box', height))
         for r, widths in enumerate(columns):
             row_look = (random_colour(rng), random_texture(rng, 'box', height))
@@ -275,7 +280,7 @@ def _surroundings(rng: np.random.Generator, table_half: np.ndarray, focus: np.nd
 
 
 def pick_kind(rng: np.random.Generator, config: SyntheticConfig, kind: str | None) -> str:
-    """The scene kind to build: ``kind``, else ``config.kind``, else (series) 50 % dense."""
+    """Pick the scene kind to build: ``kind``, else ``config.kind``, else (series) 50 % dense."""
     if kind is None:
         kind = config.kind
     if kind == 'series':

@@ -10,16 +10,22 @@ All functions are pure NumPy on (H, W) images.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import cast
 
 import numpy as np
 
 from moransac_core.synthetic.config import SyntheticConfig
 
+__all__ = [
+    'apply_depth_sensor', 'axial_sigma_m', 'correlated_noise', 'depth_edges', 'incidence_cosine',
+    'pixel_rays', 'stereo_visible',
+]
+
 
 def incidence_cosine(normals_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Cosine (H, W) between camera-facing normals (H, W, 3) and the rays back to the camera."""
     rays = pixel_rays(K, normals_cam.shape[:2], unit=True)
-    return np.clip(-np.einsum('hwc,hwc->hw', normals_cam, rays), 0.0, 1.0)
+    return cast('np.ndarray', np.clip(-np.einsum('hwc,hwc->hw', normals_cam, rays), 0.0, 1.0))
 
 
 def pixel_rays(K: np.ndarray, shape: tuple[int, int], unit: bool = False) -> np.ndarray:
@@ -47,7 +53,7 @@ def _pixel_rays(K_flat: tuple[float, ...], shape: tuple[int, int], unit: bool) -
 def axial_sigma_m(depth_m: np.ndarray, incidence_rad: np.ndarray, config: SyntheticConfig,
                   ) -> np.ndarray:
     """
-    Standard deviation (metres) of the depth noise at depth ``z`` and incidence ``theta``.
+    Return the standard deviation (metres) of the depth noise at depth ``z``, incidence ``theta``.
 
     ``base + quadratic * max(z - z_ref, 0)^2 + angle / sqrt(z) * theta^2 / (pi/2 - theta)^2``;
     theta is clipped at 80 degrees, where grazing holes take over.
@@ -56,8 +62,9 @@ def axial_sigma_m(depth_m: np.ndarray, incidence_rad: np.ndarray, config: Synthe
     theta = np.minimum(incidence_rad, np.deg2rad(80.0))
     quadratic = np.maximum(z - config.noise_reference_depth_m, 0.0) ** 2
     angle_term = theta**2 / (np.pi / 2 - theta) ** 2 / np.sqrt(z)
-    return (config.noise_base_m + config.noise_quadratic_per_m * quadratic
-            + config.noise_angle_m * angle_term)
+    sigma: np.ndarray = (config.noise_base_m + config.noise_quadratic_per_m * quadratic
+                         + config.noise_angle_m * angle_term)
+    return sigma
 
 
 def correlated_noise(shape: tuple[int, int], length_px: float, rng: np.random.Generator,
@@ -66,7 +73,7 @@ def correlated_noise(shape: tuple[int, int], length_px: float, rng: np.random.Ge
     rows, cols = _interpolation_matrices(tuple(shape), float(length_px))
     coarse = rng.standard_normal((rows.shape[1], cols.shape[1]), dtype=np.float32)
     field = rows @ coarse @ cols.T  # bilinear upsampling
-    return (field - field.mean()) / max(float(field.std()), 1e-9)
+    return cast('np.ndarray', (field - field.mean()) / max(float(field.std()), 1e-9))
 
 
 @lru_cache(maxsize=4)
@@ -133,7 +140,7 @@ def _farthest_neighbour_depth(depth_m: np.ndarray, index: np.ndarray) -> np.ndar
     own = flat[index]
     neighbours = np.where(neighbours > 0, neighbours, own)
     pick = np.abs(neighbours - own).argmax(axis=0)
-    return neighbours[pick, np.arange(len(index))]
+    return cast('np.ndarray', neighbours[pick, np.arange(len(index))])
 
 
 def apply_depth_sensor(

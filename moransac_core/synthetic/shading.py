@@ -9,7 +9,7 @@ weak light at the camera; then exposure, Gaussian noise and 8-bit quantization.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -19,6 +19,8 @@ from moransac_core.synthetic.objects import Texture
 if TYPE_CHECKING:
     from moransac_core.synthetic.render import RayHits
     from moransac_core.synthetic.scene import Scene
+
+__all__ = ['Lighting', 'albedo', 'sample_lighting', 'shade']
 
 _BACKGROUND = np.array([0.08, 0.08, 0.09])
 _AUXILIARY = np.array([0.31, 0.52, 0.79])  # any fixed direction not along a texture axis
@@ -53,10 +55,10 @@ def _pattern(texture: Texture, p: np.ndarray) -> np.ndarray:
     omega = np.float32(2 * np.pi * texture.frequency_per_m)
     along = np.einsum('nc,c->n', p, direction)
     if texture.pattern == 'stripes':
-        return np.clip(3 * np.sin(omega * along), -1, 1) * 0.5 + 0.5
+        return cast('np.ndarray', np.clip(3 * np.sin(omega * along), -1, 1) * 0.5 + 0.5)
     if texture.pattern == 'band':
-        return (np.abs(along - texture.offset_m) < 0.5 / texture.frequency_per_m).astype(
-            np.float32)
+        return cast('np.ndarray', (np.abs(along - texture.offset_m)
+                                   < 0.5 / texture.frequency_per_m).astype(np.float32))
     second = np.cross(direction, _AUXILIARY)
     second = (second / np.linalg.norm(second)).astype(np.float32)
     third = np.cross(direction, second).astype(np.float32)
@@ -64,7 +66,7 @@ def _pattern(texture: Texture, p: np.ndarray) -> np.ndarray:
     third_axis = np.einsum('nc,c->n', p, third)
     wave = (np.sin(omega * along + 1.3) * np.sin(0.83 * omega * across)
             + 0.6 * np.sin(1.9 * omega * third_axis + 0.4))
-    return np.clip(0.5 + 0.35 * wave, 0, 1)
+    return cast('np.ndarray', np.clip(0.5 + 0.35 * wave, 0, 1))
 
 
 def albedo(scene: Scene, T_world_cam: np.ndarray, geometry: np.ndarray, points_cam: np.ndarray,
@@ -123,4 +125,5 @@ def shade(
     shading = lighting.ambient + lighting.key * key * lit + lighting.head * cos_view
     image = base * np.where(hits.hit, lighting.exposure * shading, 1.0)[:, None]
     image += np.float32(config.rgb_noise_std) * rng.standard_normal(image.shape, dtype=np.float32)
-    return (np.clip(image, 0.0, 1.0) * 255 + 0.5).astype(np.uint8).reshape(*shape, 3)
+    return cast('np.ndarray',
+                (np.clip(image, 0.0, 1.0) * 255 + 0.5).astype(np.uint8).reshape(*shape, 3))

@@ -1,7 +1,9 @@
 """
-Training of the DPC network: the paper's RANSAC pseudo-labels (Sec. III-B, IV-A), or segment
-labels from a network-free teacher or a synthetic frame's ground truth, in the paper's regime or
-in exactly the regime inference runs the network in.
+Training of the DPC network, in the paper's regime or in exactly the regime of inference.
+
+The labels are the paper's RANSAC pseudo-labels (Sec. III-B, IV-A), or segment labels from a
+network-free teacher or a synthetic frame's ground truth; the regime is the paper's or exactly
+the regime inference runs the network in.
 
 * :mod:`~moransac_core.training.config`: :class:`TrainConfig` and its groups, read from
   ``config/train/*.yaml`` by :func:`load_train_config`; the seed ranges kept apart for

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from moransac_core.config_checks import build_dataclass
 from moransac_core.config_checks import fail as _fail
@@ -35,6 +35,25 @@ from moransac_core.config_checks import is_number as _is_number
 from moransac_core.errors import ConfigError
 from moransac_core.inference.precision import PRECISIONS
 from moransac_core.model.config import DPCConfig
+
+__all__ = [
+    'DEVICES',
+    'LABEL_SOURCES',
+    'LR_SCHEDULES',
+    'REGIMES',
+    'SOURCE_KINDS',
+    'TRAIN_SEED_MIN',
+    'VALIDATION_SEED_RANGE',
+    'AugmentConfig',
+    'DataConfig',
+    'LossConfig',
+    'OptimConfig',
+    'SourceConfig',
+    'TrainConfig',
+    'ValidationConfig',
+    'load_train_config',
+    'save_train_config',
+]
 
 TRAIN_SEED_MIN = 1000
 """Smallest synthetic series seed a training source may use."""
@@ -145,7 +164,7 @@ class SourceConfig:
         self.synthetic_config()  # fail now, not in a loader worker
 
     def synthetic_config(self) -> Any:
-        """The :class:`~moransac_core.synthetic.config.SyntheticConfig` of this source."""
+        """Return the :class:`~moransac_core.synthetic.config.SyntheticConfig` of this source."""
         return _synthetic_config(self.synthetic, f'{type(self).__name__}.synthetic')
 
 
@@ -523,7 +542,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
         """Build a config from :meth:`to_dict` output or YAML; unknown keys are an error."""
-        return build_dataclass(cls, values, 'train')
+        return cast('TrainConfig', build_dataclass(cls, values, 'train'))
 
 
 def _model_config(values: dict[str, Any]) -> DPCConfig:
@@ -548,7 +567,7 @@ def load_train_config(yaml_path: str | Path) -> TrainConfig:
     values = read_yaml(path, 'the training config')
     values = {} if values is None else values
     try:
-        return TrainConfig.from_dict(values)
+        return TrainConfig.from_dict(cast('dict[str, Any]', values))
     except ConfigError as error:
         raise ConfigError(f'{path}: {error}') from error
 

@@ -41,7 +41,7 @@ import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -58,6 +58,28 @@ from moransac_core.training.errors import TrainingError
 from moransac_core.training.labels import SegmentLabeller, point_segments
 from moransac_core.training.losses import draw_seeds
 
+__all__ = [
+    'CACHE_VERSION',
+    'Batch',
+    'InferenceLayout',
+    'ResolvedSource',
+    'Sample',
+    'StepBatches',
+    'TrainingSamples',
+    'augment_cloud',
+    'collate_samples',
+    'epoch_size',
+    'inference_layout',
+    'loss_generator',
+    'make_loader',
+    'part_seeds',
+    'prepare_inference_sample',
+    'prepare_sample',
+    'resolve_sources',
+    'sample_generator',
+    'steps_for_epochs',
+]
+
 logger = logging.getLogger(__name__)
 
 CACHE_VERSION = 1
@@ -68,12 +90,12 @@ _MAX_REPLACEMENTS = 16
 
 
 def sample_generator(seed: int, sample: int) -> np.random.Generator:
-    """The generator of sample ``sample``'s pixels, augmentation and seeds."""
+    """Return the generator of sample ``sample``'s pixels, augmentation and seeds."""
     return np.random.default_rng([int(seed), int(sample), 1])
 
 
 def loss_generator(seed: int, sample: int) -> np.random.Generator:
-    """The generator of sample ``sample``'s RANSAC pseudo-labels."""
+    """Return the generator of sample ``sample``'s RANSAC pseudo-labels."""
     return np.random.default_rng([int(seed), int(sample), 2])
 
 
@@ -119,7 +141,7 @@ class ResolvedSource:
         return Path(path).stem, load_frame(path)
 
     def key(self, epoch: int, item: int) -> str:
-        """A string that identifies the frame of :meth:`frame` (for the teacher's cache)."""
+        """Return a string that identifies the frame of :meth:`frame` (for the teacher's cache)."""
         if self.kind == 'synthetic':
             from moransac_core.synthetic import frame_name
 
@@ -200,7 +222,7 @@ def resolve_sources(config: DataConfig, cache_dir: str | Path | None,
                 frames_per_seed=source.frames_per_seed, synthetic=source.synthetic_config(),
                 label=f'{label} (synthetic seeds from {source.seed_start})'))
             continue
-        root = Path(source.path).expanduser().resolve()
+        root = Path(cast(str, source.path)).expanduser().resolve()
         try:
             layout = detect_layout(root)
         except FrameError as error:
@@ -451,7 +473,9 @@ def prepare_inference_sample(frame: Frame, rng: np.random.Generator, data: DataC
                              name: str = '', label_image: np.ndarray | None = None,
                              keep_cloud: bool = False) -> Sample:
     """
-    A :class:`Sample` in the ``inference`` regime (module docstring, :func:`inference_layout`).
+    Prepare a :class:`Sample` in the ``inference`` regime.
+
+    See the module docstring and :func:`inference_layout`.
 
     The features are the network sample's (centred on it, as inference's cloud-scope pass);
     ``parts`` and ``seeds`` (``data.seeds_per_part`` per part, FPS on the sampled points of
@@ -472,7 +496,7 @@ def prepare_inference_sample(frame: Frame, rng: np.random.Generator, data: DataC
                   sampled if keep_cloud else None, parts, seed_parts, segments)
 
 
-class TrainingSamples(Dataset):
+class TrainingSamples(Dataset[Sample]):
     """
     Map-style dataset: index ``s`` is global sample ``s`` of the stream (module docstring).
 
@@ -519,7 +543,8 @@ class TrainingSamples(Dataset):
             name, frame = self.sources[source].frame(epoch, item)
             try:
                 return self._prepare(frame, rng, sample, name,
-                                     lambda s=source, e=epoch, i=item: self.sources[s].key(e, i))
+                                     cast('Callable[[], str]', lambda s=source, e=epoch, i=item:
+                                          self.sources[s].key(e, i)))
             except _TooFewPointsError as reason:
                 logger.warning('training data: %s; taking the next frame', reason)
         raise TrainingError(f'sample {sample}: {_MAX_REPLACEMENTS} frames in a row had fewer '
@@ -529,8 +554,10 @@ class TrainingSamples(Dataset):
     def _prepare(self, frame: Frame, rng: np.random.Generator, sample: int, name: str,
                  key: Callable[[], str]) -> Sample:
         """
-        One sample of ``frame`` in the configured regime, with segments if the label source
-        needs them (``key()`` names the frame for the teacher's cache).
+        One sample of ``frame`` in the configured regime.
+
+        With segments if the label source needs them (``key()`` names the frame for the
+        teacher's cache).
         """
         labels = None
         if self.labeller is not None:
@@ -548,10 +575,11 @@ class TrainingSamples(Dataset):
         from dataclasses import replace
 
         return replace(result, cloud=None,
-                       segments=point_segments(labels, result.cloud.pixel_index[:result.length]))
+                       segments=point_segments(labels, cast('Cloud', result.cloud)
+                                               .pixel_index[:result.length]))
 
 
-class StepBatches(Sampler):
+class StepBatches(Sampler[list[int]]):
     """
     Batches of global sample numbers for steps ``start_step .. total_steps - 1`` of one rank.
 
@@ -580,9 +608,9 @@ def _worker_init(_: int) -> None:
 
 
 def make_loader(dataset: TrainingSamples, start_step: int, total_steps: int, rank: int = 0,
-                world_size: int = 1) -> torch.utils.data.DataLoader:
+                world_size: int = 1) -> torch.utils.data.DataLoader[Sample]:
     """
-    The DataLoader of one rank: :class:`StepBatches`, :func:`collate_samples`, and workers.
+    Make the DataLoader of one rank: :class:`StepBatches`, :func:`collate_samples`, workers.
 
     Workers are started with ``forkserver`` (not ``fork``): the training process has used
     OpenMP (torch, Open3D) by then, and a forked OpenMP runtime can hang.
@@ -600,11 +628,11 @@ def make_loader(dataset: TrainingSamples, start_step: int, total_steps: int, ran
 
 
 def epoch_size(sources: Sequence[ResolvedSource]) -> int:
-    """Samples per epoch: the sources' shares together."""
+    """Count the samples per epoch: the sources' shares together."""
     return int(sum(s.share for s in sources))
 
 
 def steps_for_epochs(epochs: float, sources: Sequence[ResolvedSource], batch_size: int,
                      world_size: int) -> int:
-    """Steps that cover ``epochs`` epochs with ``batch_size * world_size`` samples a step."""
+    """Count the steps that cover ``epochs`` epochs with ``batch_size * world_size`` a step."""
     return max(1, math.ceil(epochs * epoch_size(sources) / (batch_size * world_size)))

@@ -2,6 +2,8 @@
 
 from moransac_core.errors import MoransacError
 
+__all__ = ['TrainingError']
+
 
 class TrainingError(MoransacError):
     """A training run cannot start or go on: no usable data, nothing to resume, a bad state."""

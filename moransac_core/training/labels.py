@@ -26,12 +26,14 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from moransac_core.io.frames import Frame
 from moransac_core.training.config import LABEL_SOURCES
+
+__all__ = ['TEACHER_VERSION', 'SegmentLabeller', 'point_segments', 'teacher_label_image']
 
 TEACHER_VERSION = 1
 """Version of the teacher's labels; a cached image of another version is recomputed."""
@@ -40,7 +42,7 @@ _SEGMENTER: Any = None
 
 
 def _teacher_segmenter() -> Any:
-    """The network-free segmenter of the teacher, built once per process."""
+    """Return the network-free segmenter of the teacher, built once per process."""
     global _SEGMENTER
     if _SEGMENTER is None:
         from moransac_core.inference import MORansacConfig, MORansacSegmenter
@@ -51,7 +53,7 @@ def _teacher_segmenter() -> Any:
 
 def teacher_label_image(frame: Frame) -> np.ndarray:
     """
-    The teacher's (H, W) int32 plane segments of ``frame`` (0: none), not cached.
+    Compute the teacher's (H, W) int32 plane segments of ``frame`` (0: none), not cached.
 
     ``fps-postprocess`` on ``prepare_cloud(frame)`` (32768 points, seed 0), labels brought to
     every valid pixel by its nearest sampled point.
@@ -77,7 +79,7 @@ class SegmentLabeller:
         self.computed = 0
 
     def cache_path(self, key: str) -> Path | None:
-        """The cache file of the frame identified by ``key`` (None without a cache)."""
+        """Return the cache file of the frame identified by ``key`` (None without a cache)."""
         if self.cache_dir is None:
             return None
         digest = hashlib.sha1(f'{TEACHER_VERSION}|{key}'.encode()).hexdigest()[:20]
@@ -85,7 +87,7 @@ class SegmentLabeller:
 
     def __call__(self, frame: Frame, key: str, name: str = '') -> np.ndarray:
         """
-        The (H, W) int32 label image of ``frame`` (<= 0: no segment).
+        Return the (H, W) int32 label image of ``frame`` (<= 0: no segment).
 
         ``key`` identifies the frame for the cache (a file path, or a synthetic frame's name
         and generator settings); ``name`` is stored in the cache file, for people reading it.
@@ -99,7 +101,7 @@ class SegmentLabeller:
                     labels = stored['labels']
                     if (int(stored['version']) == TEACHER_VERSION
                             and labels.shape == frame.shape):
-                        return labels.astype(np.int32)
+                        return cast('np.ndarray', labels.astype(np.int32))
             except (OSError, ValueError, KeyError):
                 pass  # unreadable (e.g. a half-written file of a killed run): recompute
         labels = teacher_label_image(frame)

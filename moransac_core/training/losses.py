@@ -64,6 +64,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -76,6 +77,13 @@ from moransac_core.geometry.ransac import (
 from moransac_core.model.network import assign_clusters, assign_clusters_naive
 from moransac_core.model.ops import farthest_point_sample
 from moransac_core.training.config import LossConfig
+
+__all__ = [
+    'LossOutput', 'PseudoLabels', 'assign_in_parts', 'assign_in_parts_naive', 'contrastive_loss',
+    'contrastive_loss_from_labels', 'contrastive_loss_from_labels_naive', 'contrastive_loss_naive',
+    'draw_seeds', 'pseudo_labels', 'pseudo_labels_naive', 'ransac_pseudo_labels',
+    'ransac_pseudo_labels_naive', 'segment_inliers', 'segment_inliers_naive',
+]
 
 
 @dataclass(frozen=True)
@@ -140,7 +148,8 @@ def draw_seeds(xyz: np.ndarray, length: int, k_min: int, k_max: int,
     return farthest_point_sample(xyz[:length], k, int(rng.integers(length)))
 
 
-def _check_inputs(xyz: torch.Tensor, votes: torch.Tensor, lengths: torch.Tensor | np.ndarray,
+def _check_inputs(xyz: torch.Tensor, votes: torch.Tensor,
+                  lengths: torch.Tensor | np.ndarray | Sequence[int],
                   seeds: Sequence[np.ndarray]) -> np.ndarray:
     if xyz.ndim != 3 or xyz.shape[2] != 3 or votes.shape != xyz.shape:
         raise ValueError(f'xyz and votes must both be (B, N, 3), got {tuple(xyz.shape)} and '
@@ -258,7 +267,7 @@ def segment_inliers(labels: np.ndarray, seeds: np.ndarray, segments: np.ndarray)
     """
     segments = np.asarray(segments, np.int64)
     seed_segment = segments[np.asarray(seeds, np.int64)][np.asarray(labels, np.int64)]
-    return (segments > 0) & (segments == seed_segment)
+    return cast('np.ndarray', (segments > 0) & (segments == seed_segment))
 
 
 def segment_inliers_naive(labels: np.ndarray, seeds: np.ndarray,
@@ -331,7 +340,7 @@ def contrastive_loss_from_labels(xyz: torch.Tensor, votes: torch.Tensor,
                                                                       torch.Tensor,
                                                                       torch.Tensor]:
     """
-    The loss of fixed pseudo-labels: all clusters of all clouds at once.
+    Compute the loss of fixed pseudo-labels: all clusters of all clouds at once.
 
     ``xyz`` and ``votes`` are (B, N, 3) network units; ``pseudo[b]`` covers the first
     ``len(pseudo[b].labels)`` points of cloud b. Returns ``(loss, inlier_term, outlier_term)``,
@@ -402,7 +411,8 @@ def contrastive_loss_from_labels_naive(xyz: torch.Tensor, votes: torch.Tensor,
             torch.stack(pushes).mean().detach())
 
 
-def _loss(xyz: torch.Tensor, votes: torch.Tensor, lengths: torch.Tensor | np.ndarray,
+def _loss(xyz: torch.Tensor, votes: torch.Tensor,
+          lengths: torch.Tensor | np.ndarray | Sequence[int],
           seeds: Sequence[np.ndarray], rngs: Sequence[np.random.Generator], coord_unit_m: float,
           config: LossConfig, naive: bool) -> LossOutput:
     lengths = _check_inputs(xyz, votes, lengths, seeds)
@@ -420,11 +430,12 @@ def _loss(xyz: torch.Tensor, votes: torch.Tensor, lengths: torch.Tensor | np.nda
     return LossOutput(loss, float(pull), float(push), inliers / int(lengths.sum()), pseudo)
 
 
-def contrastive_loss(xyz: torch.Tensor, votes: torch.Tensor, lengths: torch.Tensor | np.ndarray,
+def contrastive_loss(xyz: torch.Tensor, votes: torch.Tensor,
+                     lengths: torch.Tensor | np.ndarray | Sequence[int],
                      seeds: Sequence[np.ndarray], rngs: Sequence[np.random.Generator],
                      coord_unit_m: float, config: LossConfig) -> LossOutput:
     """
-    The paper's contrastive loss of a batch, RANSAC pseudo-labels included.
+    Compute the paper's contrastive loss of a batch, RANSAC pseudo-labels included.
 
     Parameters
     ----------

@@ -39,7 +39,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -69,10 +69,28 @@ from moransac_core.training.errors import TrainingError
 from moransac_core.training.losses import contrastive_loss_from_labels, pseudo_labels
 from moransac_core.training.validation import (
     METRICS,
+    ValidationFrame,
     baseline_metrics,
     build_validation_set,
     validate,
 )
+
+__all__ = [
+    'COLUMNS',
+    'STAGES',
+    'DistributedContext',
+    'StepResult',
+    'Trainer',
+    'distributed_context',
+    'learning_rate',
+    'make_optimizer',
+    'profile_steps',
+    'read_log',
+    'teacher_cache_dir',
+    'train',
+    'training_precision',
+    'training_step',
+]
 
 logger = logging.getLogger(__name__)
 
@@ -187,14 +205,15 @@ class StepResult:
 
 
 def _unwrap(model: nn.Module) -> DPCNet:
-    return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
+    return cast('DPCNet', model.module if isinstance(model, nn.parallel.DistributedDataParallel)
+                else model)
 
 
 def training_precision(config: TrainConfig, device: torch.device,
                        model: nn.Module | None = None,
                        make_batch: Callable[[], Batch] | None = None) -> PrecisionChoice:
     """
-    The precision of the run: ``config.precision``, with ``auto`` resolved for ``device``.
+    Choose the precision of the run: ``config.precision``, ``auto`` resolved for ``device``.
 
     Given ``model`` and ``make_batch``, ``auto`` on a CPU with native bf16 times a forward
     pass over one batch in both precisions (eval mode, no gradients; the mode is restored)
@@ -259,7 +278,7 @@ def training_step(model: nn.Module, optimizer: torch.optim.Optimizer, batch: Bat
                                                     config.loss.seed_gradient)
     loss_done = time.perf_counter()
     optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+    loss.backward()  # type: ignore[no-untyped-call]
     if config.optim.grad_clip_norm > 0:
         nn.utils.clip_grad_norm_(model.parameters(), config.optim.grad_clip_norm)
     optimizer.step()
@@ -372,7 +391,7 @@ class Trainer:
         if config.max_steps is not None:
             self.total_steps = config.max_steps
         else:
-            self.total_steps = steps_for_epochs(config.epochs, self.sources,
+            self.total_steps = steps_for_epochs(cast(float, config.epochs), self.sources,
                                                 config.data.batch_size, self.context.world_size)
         self.teacher_cache = teacher_cache_dir(config, self.out_dir)
         self.dataset = TrainingSamples(self.sources, config, self.teacher_cache)
@@ -459,7 +478,7 @@ class Trainer:
             if main else None
         if main:
             save_train_config(self.out_dir / 'train_config.yaml', config)
-        validation = self._validation_setup(log) if main else None
+        validation = self._validation_setup(cast('_CsvLog', log)) if main else None
         model: nn.Module = self.model
         if context.world_size > 1:
             model = nn.parallel.DistributedDataParallel(self.model, device_ids=None)
@@ -508,7 +527,7 @@ class Trainer:
                             f'{k} {row[k]:.4g}' for k in METRICS if k in row))
                 if self.step % config.log_every_steps == 0 or last or 'val_loss' in row:
                     row['seconds'] = self.elapsed_s + time.perf_counter() - clock
-                    log.write(row)
+                    cast('_CsvLog', log).write(row)
                 every_ckpt = config.checkpoint_every_steps
                 if (every_ckpt and self.step % every_ckpt == 0) or last:
                     self.save()
@@ -544,7 +563,7 @@ class Trainer:
     def _epoch(self) -> float:
         return self._samples() / len(self.dataset)
 
-    def _validation_setup(self, log: _CsvLog) -> list | None:
+    def _validation_setup(self, log: _CsvLog) -> list[ValidationFrame] | None:
         if self.config.validation.every_steps == 0:
             return None
         frames = build_validation_set(self.config, self.teacher_cache)
@@ -562,8 +581,10 @@ class Trainer:
 
 
 def teacher_cache_dir(config: TrainConfig, out_dir: str | os.PathLike[str]) -> Path:
-    """Where the run caches the teacher's labels: ``data.teacher_cache_dir`` or
-    ``<out_dir>/teacher_cache``.
+    """
+    Return where the run caches the teacher's labels.
+
+    That is ``data.teacher_cache_dir`` or ``<out_dir>/teacher_cache``.
     """
     if config.data.teacher_cache_dir is not None:
         return Path(config.data.teacher_cache_dir).expanduser()

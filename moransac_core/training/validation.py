@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import torch
@@ -62,6 +63,15 @@ from moransac_core.training.losses import (
     contrastive_loss_from_labels,
     pseudo_labels,
 )
+
+if TYPE_CHECKING:
+    from moransac_core.geometry.cloud import Cloud
+    from moransac_core.synthetic.config import SyntheticConfig
+
+__all__ = [
+    'METRICS', 'RegimeFrame', 'ValidationFrame', 'baseline_metrics', 'build_validation_set',
+    'cluster_purity', 'regime_clusters', 'validate',
+]
 
 METRICS = ('val_loss', 'val_inlier_fraction', 'val_voi', 'val_ri', 'val_sc', 'val_purity',
            'val_regime_loss', 'val_regime_purity')
@@ -164,7 +174,7 @@ def build_validation_set(config: TrainConfig,
         sample = prepare_sample(frame, rng, data, None, (config.loss.k_min, config.loss.k_max),
                                 config.model, sample=-1, name=frame_name(seed, i),
                                 keep_cloud=True)
-        xyz_m = sample.cloud.xyz[:sample.length]
+        xyz_m = cast('Cloud', sample.cloud).xyz[:sample.length]
         sample = replace(sample, cloud=None)
         pixels, points = valid_points(frame.depth_m, frame.K)
         kept = Frame(frame.rgb[:1, :1], frame.depth_m, frame.K, labels=frame.labels,
@@ -177,17 +187,19 @@ def build_validation_set(config: TrainConfig,
     return frames
 
 
-def _synthetic(config: TrainConfig) -> object:
+def _synthetic(config: TrainConfig) -> SyntheticConfig:
     from moransac_core.training.config import _synthetic_config
 
-    return _synthetic_config(config.validation.synthetic, 'validation.synthetic')
+    return cast('SyntheticConfig',
+                _synthetic_config(config.validation.synthetic, 'validation.synthetic'))
 
 
 def _score(frame: ValidationFrame, labels: np.ndarray) -> dict[str, float]:
     image = labels_to_image(frame.xyz_m, labels + 1, frame.full_xyz_m, frame.full_pixel_index,
                             frame.frame.shape)
-    scores = evaluate_labels(image, frame.frame.labels, frame.frame.depth_m, frame.frame.K)
-    return {**scores, 'purity': cluster_purity(image, frame.frame.labels)}
+    truth = cast('np.ndarray', frame.frame.labels)  # synthetic frames have labels
+    scores = evaluate_labels(image, truth, frame.frame.depth_m, frame.frame.K)
+    return {**scores, 'purity': cluster_purity(image, truth)}
 
 
 def cluster_purity(clusters: np.ndarray, planes: np.ndarray) -> float:
@@ -301,7 +313,7 @@ def regime_clusters(regime: RegimeFrame, votes: np.ndarray, seeds_per_part: int,
 def _regime_metrics(frame: ValidationFrame, votes: torch.Tensor,
                     config: TrainConfig) -> dict[str, float]:
     """``val_regime_loss`` and ``val_regime_purity`` of one frame for its votes (1, N, 3)."""
-    regime = frame.regime
+    regime = cast('RegimeFrame', frame.regime)
     sample = regime.sample
     n = sample.length
     xyz = sample.features[:, :, :3]
@@ -317,12 +329,12 @@ def _regime_metrics(frame: ValidationFrame, votes: torch.Tensor,
     image = labels_to_image(regime.cloud_xyz_m, labels + 1, frame.full_xyz_m,
                             frame.full_pixel_index, frame.frame.shape)
     return {'val_regime_loss': float(loss),
-            'val_regime_purity': cluster_purity(image, frame.frame.labels)}
+            'val_regime_purity': cluster_purity(image, cast('np.ndarray', frame.frame.labels))}
 
 
 def _frame_metrics(frame: ValidationFrame, votes: torch.Tensor,
                    config: TrainConfig) -> dict[str, float]:
-    """The :data:`METRICS` of one frame for its votes (1, N, 3), float32 on the CPU."""
+    """Compute the :data:`METRICS` of one frame for its votes (1, N, 3), float32 on the CPU."""
     sample = frame.sample
     xyz = sample.features[:, :, :3]
     result = contrastive_loss(xyz, votes, [sample.length], [sample.seeds],

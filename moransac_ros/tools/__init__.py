@@ -1,4 +1,6 @@
 """
+The ROS tools beside the nodes.
+
 The ROS tools beside the nodes: the demo, the DDS benchmarks, the soak, the Trigger client,
 and the harness they (and the tests) drive nodes with. Each keeps its first command,
 ``python -m moransac_ros.<tool>`` (a stub of that name runs it); nothing in the nodes imports
@@ -12,3 +14,5 @@ them.
 * :mod:`~moransac_ros.tools.harness`: node processes, a probe node, progress lines.
 * :mod:`~moransac_ros.tools.param_docs`: docs/PARAMETERS.md from the nodes' parameter specs.
 """
+
+__all__: list[str] = []

@@ -37,6 +37,8 @@ from moransac_ros.qos import input_qos
 from moransac_ros.tools.demo import lab_frames
 from moransac_ros.tools.harness import NodeProcess, Probe, Progress, Received
 
+__all__ = ['CLUSTERS', 'Feeder', 'machine', 'main', 'run']
+
 CLUSTERS = '/moransac/clusters'
 
 

@@ -1,7 +1,7 @@
-"""
+r"""
 The segmenter node's work per frame, stage by stage, in one process (no DDS).
 
-    python -m moransac_ros.bench_stages --methods mo-ransac,o3d-patches \\
+    python -m moransac_ros.bench_stages --methods mo-ransac,o3d-patches \
         --resolutions 640x480,848x480,1280x720 --json out/bench_node_stages.json
 
 What the node's worker does with a colour/depth pair, each step timed: ``to_frame`` (the
@@ -43,7 +43,7 @@ __all__ = ['main', 'node_stage_times']
 
 
 def _messages(frame: Frame) -> tuple:
-    """The frame as the RealSense driver sends it: rgb8, 16UC1 millimetres, camera_info."""
+    """Return the frame as the RealSense driver sends it: rgb8, 16UC1 millimetres, camera_info."""
     header = Header(frame_id='camera_color_optical_frame')
     color = numpy_to_image(frame.rgb, 'rgb8', header=header)
     depth = numpy_to_image(np.round(np.nan_to_num(frame.depth_m) * 1000).astype(np.uint16),

@@ -1,4 +1,6 @@
 """
+``make demo``'s ROS half: the lab frames replayed through the nodes over DDS.
+
 ``make demo``'s ROS half: the lab frames as a RealSense-like bag, replayed through the
 segmenter and grasp_planner over DDS; overlays, grasp poses and a summary come out, and at the
 end one ``~/pick`` call on the planner's simulated arm in dry run (the plan of a pick, checked
@@ -46,6 +48,23 @@ from moransac_core.visualize import overlay, save_png, side_by_side
 from moransac_ros.conversions import pointcloud2_to_array, stamp_to_ns
 from moransac_ros.tools.harness import NodeProcess, Probe, Progress, Received
 
+__all__ = [
+    'CLUSTERS',
+    'DISCOVERY_S',
+    'GRASP_POSE',
+    'IMAGE_DEPTH_OVERRIDES',
+    'START_NS',
+    'call_pick',
+    'frame_stamps',
+    'lab_frames',
+    'main',
+    'pick_method',
+    'pick_on_frame',
+    'run_demo',
+    'target_frames',
+    'write_outputs',
+]
+
 CLUSTERS = '/moransac/clusters'
 GRASP_POSE = '/moransac/grasp_pose'
 START_NS = 1_700_000_000_000_000_000
@@ -60,7 +79,7 @@ stale frames, so latency does not grow."""
 
 
 def lab_frames(folder: Path) -> list[tuple[str, Frame]]:
-    """The readable frames of ``folder`` (the lab layout), by name."""
+    """Return the readable frames of ``folder`` (the lab layout), by name."""
     from moransac_core.io.datasets import iter_frames
 
     frames = []
@@ -73,7 +92,7 @@ def lab_frames(folder: Path) -> list[tuple[str, Frame]]:
 
 
 def pick_method(preference: tuple[str, ...] = DEMO_METHOD_PREFERENCE) -> str:
-    """The first method of ``preference`` that can run in this build."""
+    """Return the first method of ``preference`` that can run in this build."""
     from moransac_core.inference.methods import make_segmenter
 
     for name in preference[:-1]:
@@ -101,7 +120,11 @@ def frame_stamps(frames: list[tuple[str, Frame]], period_s: float,
 
 def target_frames(received: dict[str, list[Received]],
                   by_stamp: dict[int, tuple[str, Frame]]) -> list[str]:
-    """The frames whose cloud got a grasp pose (the selection found a target), in bag order."""
+    """
+    Return the frames whose cloud got a grasp pose, in bag order.
+
+    The frames whose cloud got a grasp pose (the selection found a target), in bag order.
+    """
     posed = {stamp_to_ns(r.msg.header.stamp) for r in received[GRASP_POSE]}
     return [by_stamp[stamp][0] for stamp in sorted(posed & by_stamp.keys())]
 
@@ -122,6 +145,8 @@ def call_pick(probe: Probe, timeout_s: float = 30.0) -> dict:
 def pick_on_frame(probe: Probe, domain_id: int, out: Path, name: str, frame: Frame,
                   stamp_ns: int, progress: Progress, timeout_s: float = 60.0) -> dict:
     """
+    Replay ``frame`` alone and call ``~/pick``.
+
     Replay ``frame`` alone, stamped ``stamp_ns``, so that its clusters are the planner's
     latest, then call ``~/pick``; the answer as ``{success, message, frame}``.
     """

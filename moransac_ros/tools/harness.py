@@ -1,4 +1,6 @@
 """
+Run the nodes as ``ros2 run`` would, and listen to them.
+
 Running the nodes as ``ros2 run`` would, and listening to them: shared by the DDS tests,
 ``make demo`` and the latency benchmark.
 
@@ -39,7 +41,7 @@ PACKAGE = 'moransac_ros'
 
 
 def executable(node: str, prefix: str | Path | None = None) -> Path:
-    """The installed executable of ``node``, found the way ``ros2 run`` finds it."""
+    """Find the installed executable of ``node``, found the way ``ros2 run`` finds it."""
     from ament_index_python.packages import get_package_prefix
 
     if prefix is None:
@@ -101,12 +103,14 @@ class NodeProcess:
         return self.log_path.read_text()
 
     def alive(self) -> bool:
-        """True while the process runs."""
+        """Return True while the process runs."""
         return self.process.poll() is None
 
     def wait_for_log(self, text: str, timeout_s: float,
                      pause: Callable[[float], None] = time.sleep) -> bool:
         """
+        Wait until the log contains ``text``.
+
         Wait until the log contains ``text``; False when the process exits or ``timeout_s``
         passes first.
 

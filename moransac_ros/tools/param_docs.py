@@ -1,4 +1,6 @@
 """
+Write ``docs/PARAMETERS.md``, every node's parameters.
+
 ``docs/PARAMETERS.md``: every node's parameters, written from the same specs the nodes
 declare (defaults and descriptions from the core dataclasses, ranges and choices from their
 fields' limits), so the page cannot drift from the code (``test/test_param_docs.py``).
@@ -32,7 +34,7 @@ def _number(value: float) -> str:
 
 
 def rule(spec: ParamSpec) -> str:
-    """What the parameter accepts, as ``ros2 param describe`` shows it."""
+    """Return what the parameter accepts, as ``ros2 param describe`` shows it."""
     described = descriptor(spec)
     if described.additional_constraints:
         return described.additional_constraints
@@ -59,7 +61,7 @@ def _default(value: object) -> str:
 
 
 def parameter_page() -> str:
-    """The whole page, a table a node."""
+    """Return the whole page, a table a node."""
     lines = ['# Node parameters', '',
              'Written by `python -m moransac_ros.tools.param_docs` from the specs the nodes '
              'declare; defaults and descriptions come from the core config dataclasses, '

@@ -34,6 +34,17 @@ from moransac_ros.tools.bench import machine
 from moransac_ros.tools.demo import IMAGE_DEPTH_OVERRIDES, lab_frames
 from moransac_ros.tools.harness import NodeProcess, Probe, Progress, Received
 
+__all__ = [
+    'CLUSTERS',
+    'DIAGNOSTICS',
+    'DISCOVERY_S',
+    'main',
+    'markdown',
+    'run',
+    'window_line',
+    'windows',
+]
+
 CLUSTERS = '/moransac/clusters'
 DIAGNOSTICS = '/diagnostics'
 DISCOVERY_S = 3.5
@@ -46,6 +57,8 @@ def _status(msg: DiagnosticArray) -> dict[str, float]:
 def window_line(from_s: float, to_s: float, status: dict[str, float] | None,
                 previous: dict[str, float] | None, clouds: int) -> str:
     """
+    Return one progress line for the window ``[from_s, to_s)``.
+
     One progress line for the window ``[from_s, to_s)``: the counts since ``previous`` (the
     last status of the window before) up to ``status`` (this window's last, None if none came).
     """
@@ -168,7 +181,7 @@ def run(args: argparse.Namespace, progress: Progress | None = None) -> dict:
 
 
 def markdown(report: dict) -> str:
-    """The per-window table and the totals."""
+    """Return the per-window table and the totals."""
     lines = [f'Soak: {report["method"]} at {report["rate_hz"]:g} Hz for '
              f'{report["seconds"]:g} s ({report["machine"]})', '',
              '| window (s) | paired | segmented | dropped | clouds received | latency median '

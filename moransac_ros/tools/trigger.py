@@ -1,4 +1,6 @@
 """
+Call a ``std_srvs/Trigger`` service and print its answer.
+
 Call a ``std_srvs/Trigger`` service and print its answer: ``ros2 service call`` for installs
 without ros2cli (the pip-installed wheels).
 
@@ -47,6 +49,8 @@ def service_name(name: str) -> str:
 def call_trigger(service: str, *, wait_s: float = 10.0, timeout_s: float = 300.0,
                  context: Context | None = None) -> Trigger.Response:
     """
+    Call ``service`` once and return the response.
+
     Call ``service`` once (waiting up to ``wait_s`` for it to appear and ``timeout_s`` for its
     answer) on ``context`` (initialised by the caller) and return the response.
     """

@@ -15,6 +15,8 @@ import time
 from moransac_core.testing.ur_emulator.model import VacuumModel
 from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError, UrEmulator
 
+__all__ = ['main']
+
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the options, serve until interrupted; 2 when a port is taken."""

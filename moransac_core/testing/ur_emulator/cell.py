@@ -1,7 +1,8 @@
 """
-The control script commands of a cell beyond ``movel`` / ``stopl``: the TCP offset, the
-payload, the RTDE watchdog, contact (``moveUntilContact``, contact detection, ``toolContact``)
-and the force a surface pushes back with.
+The control script commands of a cell beyond ``movel`` / ``stopl``.
+
+The TCP offset, the payload, the RTDE watchdog, contact (``moveUntilContact``, contact
+detection, ``toolContact``) and the force a surface pushes back with.
 
 :class:`CellMixin` is a part of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`. It
 follows the ``rtde_control`` script ur_rtde 1.6.5 uploads (its command numbers, the registers
@@ -17,7 +18,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from moransac_core.testing.ur_emulator.host import EmulatorHost
 from moransac_core.testing.ur_emulator.model import LinearMove
@@ -27,17 +28,10 @@ if TYPE_CHECKING:
     pass
 
 __all__ = [
-    'CMD_GET_TCP_OFFSET',
-    'CMD_MOVE_UNTIL_CONTACT',
-    'CMD_READ_CONTACT_DETECTION',
-    'CMD_SET_PAYLOAD',
-    'CMD_SET_TARGET_PAYLOAD',
-    'CMD_SET_TCP',
-    'CMD_SET_WATCHDOG',
-    'CMD_START_CONTACT_DETECTION',
-    'CMD_STOP_CONTACT_DETECTION',
-    'CMD_TOOL_CONTACT',
-    'CellMixin',
+    'CMD_CONTACT_DETECTED', 'CMD_GET_TCP_OFFSET', 'CMD_MOVE_UNTIL_CONTACT',
+    'CMD_READ_CONTACT_DETECTION', 'CMD_SET_PAYLOAD', 'CMD_SET_TARGET_PAYLOAD', 'CMD_SET_TCP',
+    'CMD_SET_WATCHDOG', 'CMD_START_CONTACT_DETECTION', 'CMD_STOP_CONTACT_DETECTION',
+    'CMD_TOOL_CONTACT', 'CONTACT_STOP_DECEL', 'GRAVITY', 'CellMixin',
 ]
 
 log = logging.getLogger(__name__)
@@ -68,7 +62,6 @@ class CellMixin(EmulatorHost):
     _double_offset: int
     _signal_done: Callable[[], None]
     _stop_program: Callable[[float, float | None, str], None]
-    set_protective_stop: Callable[[bool], None]
 
     def _init_cell(self) -> None:
         self._watchdog_hz: float | None = None
@@ -77,7 +70,7 @@ class CellMixin(EmulatorHost):
         #: moveUntilContact under way: the contact direction it watches (zeros: its speed).
         self._contact_watch: list[float] | None = None
         #: Contact detection: ``[direction, armed]`` while it watches.
-        self._detection: list | None = None
+        self._detection: list[Any] | None = None
         self._contact_step_back = 0
         self._internal_busy = False
 
@@ -88,8 +81,10 @@ class CellMixin(EmulatorHost):
         self._internal_busy = False
 
     def _script_has(self, e_series: tuple[int, int], cb3: tuple[int, int] | None) -> bool:
-        """Whether ur_rtde keeps a script line marked ``$e_series`` (``|cb3``) for the
-        controller version the emulator reports.
+        """
+        Return whether ur_rtde keeps a script line marked ``$e_series`` (``|cb3``).
+
+        That is, for the controller version the emulator reports.
         """
         major, minor = self.config.controller_version[:2]
         if major >= 5:
@@ -109,8 +104,10 @@ class CellMixin(EmulatorHost):
 
     @property
     def tcp_force(self) -> list[float]:
-        """``actual_TCP_force``: the surface's spring push (base +z) while the TCP is below
-        it, ``contact_stiffness_n_m`` N/m of penetration; zero above.
+        """
+        ``actual_TCP_force``: the surface's spring push (base +z) while the TCP is below it.
+
+        ``contact_stiffness_n_m`` N/m of penetration; zero above.
         """
         with self.lock:
             return [0.0, 0.0, self.config.contact_stiffness_n_m
@@ -220,8 +217,10 @@ class CellMixin(EmulatorHost):
         self._pending_done = True
 
     def _in_contact(self, direction: list[float]) -> bool:
-        """``tool_contact(direction)``: the TCP is at or below the surface and pushes into
-        it (``direction``, or with zeros the arm's own motion, points down).
+        """
+        ``tool_contact(direction)``: the TCP is at or below the surface and pushes into it.
+
+        It pushes into it along ``direction`` (or, with zeros, the arm's own motion) pointing down.
         """
         state = self.state
         if sum(direction) < 1e-10:  # the script's pose_is_null
@@ -229,8 +228,10 @@ class CellMixin(EmulatorHost):
         return state.pose[2] <= self.contact_surface_z_m + 1e-9 and direction[2] < 0
 
     def _contact_point(self) -> list[float]:
-        """Where the TCP first touched the surface on its way here (the pose now if it
-        started below it).
+        """
+        Where the TCP first touched the surface on its way here.
+
+        The pose now if it started below it.
         """
         state = self.state
         direction = list(getattr(state.move, 'direction', [0.0] * 6))
@@ -289,9 +290,11 @@ class CellMixin(EmulatorHost):
                 self.commands[-1] = ('watchdog_stop', (hz, starved), t)
 
     def _watchdog_clock(self) -> float:
-        """The clock the watchdog counts in: emulator seconds, or wall seconds with
-        ``config.watchdog_clock == 'wall'`` (a client kicking at a wall rate, at any
-        ``time_scale``).
+        """
+        Return the clock the watchdog counts in.
+
+        Emulator seconds, or wall seconds with ``config.watchdog_clock == 'wall'`` (a client
+        kicking at a wall rate, at any ``time_scale``).
         """
         return time.monotonic() if self.config.watchdog_clock == 'wall' else self.now()
 
@@ -299,14 +302,12 @@ class CellMixin(EmulatorHost):
         self._internal_busy = False
 
     def _kick(self, names: object) -> None:
-        """An input package arrived: it kicks the watchdog when it writes the watched
-        register.
-        """
+        """Handle an input package: it kicks the watchdog when it writes the watched register."""
         if self._watchdog_hz is not None and self._watchdog_register in names:  # type: ignore[operator]
             self._last_kick = self._watchdog_clock()
 
     def _cell_output(self, name: str) -> object:
-        """This mixin's RTDE outputs; None for any other name."""
+        """Return this mixin's RTDE outputs; None for any other name."""
         state = self.state
         if name == 'actual_TCP_force':
             return [0.0, 0.0, self.config.contact_stiffness_n_m

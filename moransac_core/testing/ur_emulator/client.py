@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import socket
 import threading
+from typing import Any
 
 from moransac_core.testing.ur_emulator import protocol as rtde
 
@@ -14,7 +15,7 @@ __all__ = ['Client']
 class Client:
     """One accepted connection: its socket, a send lock, and for RTDE its recipes."""
 
-    def __init__(self, kind: str, conn: socket.socket, peer: tuple) -> None:
+    def __init__(self, kind: str, conn: socket.socket, peer: tuple[Any, ...]) -> None:
         self.kind, self.conn, self.peer = kind, conn, peer
         self.send_lock = threading.Lock()
         self.closed = False

@@ -1,7 +1,8 @@
 """
-The dashboard server (port 29999) of
-:class:`~moransac_core.testing.ur_emulator.server.UrEmulator`: the commands ur_rtde and an
-operator's tools send, answered as PolyScope 3.x does.
+The dashboard server (port 29999) of the emulator.
+
+The dashboard of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`: the commands
+ur_rtde and an operator's tools send, answered as PolyScope 3.x does.
 """
 
 from __future__ import annotations

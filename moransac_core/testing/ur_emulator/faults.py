@@ -1,9 +1,10 @@
 """
-The emulator's fault layer: a dropped or silent link, the protective, safeguard and emergency
-stops, arbitrary safety bits, a controller that stalls after answering the port probe, inputs
-the controller stops seeing, vacuum faults, input registers another adapter holds, and the
-pendant's speed slider; :meth:`FaultsMixin.fault_on_move` injects any of them part way
-through a move.
+The emulator's fault layer.
+
+A dropped or silent link, the protective, safeguard and emergency stops, arbitrary safety
+bits, a controller that stalls after answering the port probe, inputs the controller stops
+seeing, vacuum faults, input registers another adapter holds, and the pendant's speed
+slider; :meth:`FaultsMixin.fault_on_move` injects any of them part way through a move.
 
 :class:`FaultsMixin` is a part of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`; it
 only reads and changes the emulator's state under its lock.
@@ -28,7 +29,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from moransac_core.testing.ur_emulator.host import EmulatorHost
 from moransac_core.testing.ur_emulator.model import LinearMove
@@ -49,7 +50,7 @@ class FaultsMixin(EmulatorHost):
     """Every fault the emulator injects, and the safety stops' model."""
 
     def _init_faults(self) -> None:
-        self._resume_spec: tuple | None = None
+        self._resume_spec: tuple[Any, ...] | None = None
         self._stall = False
         self._stall_answer_version = True
         self._stall_served_left = 0
@@ -59,7 +60,7 @@ class FaultsMixin(EmulatorHost):
         self._init_faults()
 
     def _stop_program(self, t: float, decel_m_s2: float | None, why: str) -> None:
-        """The program stops (its watchdogs go with it); the arm brakes (None: at once)."""
+        """Stop the program (its watchdogs go with it); brake the arm (None: at once)."""
         state = self.state
         if decel_m_s2 is None:
             state.freeze(t)
@@ -74,15 +75,17 @@ class FaultsMixin(EmulatorHost):
         self.commands.append((why, (), t))
 
     def _program_stopped(self) -> None:
-        """Hook: the program stopped (the control script model clears its watchdog)."""
+        """React to the program stop (a hook: the control script model clears its watchdog)."""
 
     # -- safeguard stop --------------------------------------------------------------------
 
     def set_safeguard_stop(self, on: bool = True) -> None:
         """
-        Open (``on``) or close the safeguard input. Open: the arm brakes at
-        ``config.safety_stop_decel_m_s2`` and the program pauses. Closed: the program resumes
-        (``config.safeguard_reset == 'automatic'``) or waits for :meth:`safeguard_reset`.
+        Open (``on``) or close the safeguard input.
+
+        Open: the arm brakes at ``config.safety_stop_decel_m_s2`` and the program pauses. Closed:
+        the program resumes (``config.safeguard_reset == 'automatic'``) or waits for
+        :meth:`safeguard_reset`.
         """
         with self.lock:
             state, t = self.state, self.now()
@@ -101,14 +104,16 @@ class FaultsMixin(EmulatorHost):
         log.warning('UR emulator: safeguard stop %s', 'set' if on else 'released')
 
     def safeguard_reset(self) -> bool:
-        """The Safeguard Reset input (or the dashboard's ``play``): resume a paused program
-        once no stop holds the arm; True when it resumed.
+        """
+        Press the Safeguard Reset input (or the dashboard's ``play``).
+
+        Resume a paused program once no stop holds the arm; True when it resumed.
         """
         with self.lock:
             return self._resume(self.now())
 
     @staticmethod
-    def _resume_of(move: object) -> tuple | None:
+    def _resume_of(move: object) -> tuple[Any, ...] | None:
         if isinstance(move, LinearMove):
             return ('movel', list(move.target), move.speed_m_s, move.accel_m_s2)
         if isinstance(move, SpeedMove):
@@ -139,12 +144,13 @@ class FaultsMixin(EmulatorHost):
 
     def set_emergency_stop(self, on: bool = True, source: str = 'robot') -> None:
         """
-        Press (``on``) or release an emergency stop: ``source`` ``'robot'`` (the pendant's
-        button) or ``'system'`` (the controller's e-stop input). Pressed: the arm brakes at
-        ``config.safety_stop_decel_m_s2``, the program stops, and at rest the arm is powered
-        off. Released: the safety mode is normal again; the arm stays off until
-        :meth:`power_on` and :meth:`brake_release` (the dashboard's ``power on``,
-        ``brake release``).
+        Press (``on``) or release an emergency stop.
+
+        ``source`` ``'robot'`` (the pendant's button) or ``'system'`` (the controller's e-stop
+        input). Pressed: the arm brakes at ``config.safety_stop_decel_m_s2``, the program stops,
+        and at rest the arm is powered off. Released: the safety mode is normal again; the arm
+        stays off until :meth:`power_on` and :meth:`brake_release` (the dashboard's
+        ``power on``, ``brake release``).
         """
         if source not in ('robot', 'system'):
             raise ValueError(f"source must be 'robot' or 'system', got {source!r}")
@@ -186,8 +192,9 @@ class FaultsMixin(EmulatorHost):
 
     def set_safety_bits(self, bits: int | None) -> None:
         """
-        Report ``safety_status_bits`` as ``bits`` (None: derive them from the stops again),
-        with the safety mode the most severe bit implies. Any stop bit stops the program:
+        Report ``safety_status_bits`` as ``bits`` (None: derive them from the stops again).
+
+        The safety mode is the one the most severe bit implies. Any stop bit stops the program:
         a violation or fault (bits 8, 9; stop category 0) stops the arm at once, the others
         brake it at ``config.safety_stop_decel_m_s2``.
         """
@@ -219,8 +226,10 @@ class FaultsMixin(EmulatorHost):
         log.warning('UR emulator: %s after the probe', 'stalling' if on else 'no longer stalling')
 
     def _stalls_new_connection(self) -> str | None:
-        """For a new RTDE connection: None (serve it), ``'version'`` (answer only ``'V'``)
-        or ``'silent'``.
+        """
+        For a new RTDE connection: None (serve it), ``'version'`` or ``'silent'``.
+
+        ``'version'`` answers only ``'V'``.
         """
         with self.lock:
             if not self._stall:
@@ -234,9 +243,10 @@ class FaultsMixin(EmulatorHost):
 
     def freeze_inputs(self, on: bool = True) -> None:
         """
-        Receive every RTDE input package and ignore it (no register, output or slider
-        changes, no watchdog kick) while the output stream goes on: the controller side of a
-        client whose writes no longer arrive.
+        Receive every RTDE input package and ignore it while the output stream goes on.
+
+        No register, output or slider changes, no watchdog kick: the controller side of a client
+        whose writes no longer arrive.
         """
         with self.lock:
             self._inputs_frozen = bool(on)
@@ -244,9 +254,10 @@ class FaultsMixin(EmulatorHost):
 
     def drop_connection(self, refuse_s: float = 0.0) -> None:
         """
-        Close every client connection at once, as a pulled cable does; the control script
-        and a move in progress go on, as on a real controller. New connections are accepted
-        and closed at once for ``refuse_s`` wall seconds.
+        Close every client connection at once, as a pulled cable does.
+
+        The control script and a move in progress go on, as on a real controller. New connections
+        are accepted and closed at once for ``refuse_s`` wall seconds.
         """
         self._refuse_until = time.monotonic() + refuse_s
         for client in list(self._clients):
@@ -265,9 +276,11 @@ class FaultsMixin(EmulatorHost):
 
     def set_protective_stop(self, on: bool = True) -> None:
         """
-        Enter a protective stop: the arm stops where it is, the control script stops (a new
-        upload or a reconnect starts it again), outputs keep their level. ``on=False``
-        clears it, as ``unlock protective stop`` on the dashboard does.
+        Enter a protective stop.
+
+        The arm stops where it is, the control script stops (a new upload or a reconnect starts it
+        again), outputs keep their level. ``on=False`` clears it, as ``unlock protective stop`` on
+        the dashboard does.
         """
         with self.lock:
             state = self.state
@@ -280,17 +293,20 @@ class FaultsMixin(EmulatorHost):
 
     def on_move(self, number: int, fraction: float, action: Callable[[], None]) -> None:
         """
-        Call ``action`` (from the tick thread) when move ``number`` (1-based, counted from
-        now on) has covered ``fraction`` of its path: e.g. ``emulator.drop_connection``.
+        Call ``action`` (from the tick thread) when move ``number`` has covered ``fraction``.
+
+        ``number`` is 1-based, counted from now on; ``fraction`` is of its path; ``action`` e.g.
+        ``emulator.drop_connection``.
         """
         with self.lock:
             self._move_hooks.append((self._move_count + number, float(fraction), action))
 
     def fault_on_move(self, number: int, fraction: float, fault: str) -> None:
         """
-        Inject ``fault`` (``'drop'``, ``'silent'``, ``'protective_stop'``,
-        ``'safeguard_stop'``, ``'emergency_stop'`` or ``'freeze_inputs'``) when move
-        ``number`` (1-based, counted from now on) has covered ``fraction`` of its path.
+        Inject ``fault`` when move ``number`` has covered ``fraction`` of its path.
+
+        ``fault`` is ``'drop'``, ``'silent'``, ``'protective_stop'``, ``'safeguard_stop'``,
+        ``'emergency_stop'`` or ``'freeze_inputs'``; ``number`` is 1-based, counted from now on.
         """
         actions = {'drop': self.drop_connection, 'silent': self.stop_answering,
                    'protective_stop': self.set_protective_stop,
@@ -311,15 +327,21 @@ class FaultsMixin(EmulatorHost):
                 vacuum.contact_z_m = float(contact_z_m)
 
     def set_registers_in_use(self, on: bool = True) -> None:
-        """Answer every input-register setup with ``IN_USE``, as a controller whose
-        EtherNet/IP, PROFINET or MODBUS adapter (or another RTDE client) holds them.
+        """
+        Answer every input-register setup with ``IN_USE``.
+
+        As a controller whose EtherNet/IP, PROFINET or MODBUS adapter (or another RTDE client)
+        holds them.
         """
         with self.lock:
             self._registers_in_use = bool(on)
 
     def set_speed_slider(self, fraction: float) -> None:
-        """Set the pendant's speed slider (0-1): moves run at that fraction of their speed,
-        also the one under way, and RTDE reports it as ``target_speed_fraction``.
+        """
+        Set the pendant's speed slider (0-1).
+
+        Moves run at that fraction of their speed, also the one under way, and RTDE reports it as
+        ``target_speed_fraction``.
         """
         with self.lock:
             self.state.speed_slider = min(1.0, max(0.0, float(fraction)))

@@ -1,6 +1,8 @@
 """
-The emulated controller's state: the arm's pose and its linear moves, IO, registers, safety
-bits, and the suction cup's vacuum sensor.
+The emulated controller's state.
+
+The arm's pose and its linear moves, IO, registers, safety bits, and the suction cup's vacuum
+sensor.
 
 Pure Python; :class:`~moransac_core.testing.ur_emulator.server.UrEmulator` holds one
 :class:`ControllerState` under its lock and advances it from its tick thread.
@@ -20,7 +22,13 @@ from moransac_core.testing.ur_emulator.safety import (
     SafetyStops,
 )
 
-__all__ = ['ControllerState', 'LinearMove', 'Motion', 'VacuumModel', 'trapezoid_duration_s']
+__all__ = [
+    'CONFIGURABLE_BIT_OFFSET', 'ROBOT_MODE_RUNNING', 'RUNTIME_PLAYING', 'RUNTIME_STOPPED',
+    'SAFETY_MODE_NORMAL', 'SAFETY_MODE_PROTECTIVE_STOP', 'SAFETY_NORMAL_BIT',
+    'SAFETY_PROTECTIVE_STOP_BIT', 'STATUS_POWER_ON_BIT', 'STATUS_PROGRAM_RUNNING_BIT',
+    'TOOL_BIT_OFFSET', 'ControllerState', 'LinearMove', 'Motion', 'VacuumModel',
+    'trapezoid_duration_s',
+]
 
 #: safety_status_bits of the RTDE guide (the full table: :class:`~.safety.SafetyBit`).
 SAFETY_NORMAL_BIT = SafetyBit.NORMAL
@@ -80,9 +88,10 @@ def _trapezoid_speed(t: float, distance_m: float, speed_m_s: float,
 @dataclass
 class LinearMove:
     """
-    One ``movel``: the TCP position follows a trapezoidal speed profile along the segment,
-    the rotation vector is interpolated linearly with the same fraction (not SLERP: enough
-    for the small reorientations of a pick, and documented as such).
+    One ``movel``: the TCP position follows a trapezoidal speed profile along the segment.
+
+    The rotation vector is interpolated linearly with the same fraction (not SLERP: enough for
+    the small reorientations of a pick, and documented as such).
 
     Attributes
     ----------
@@ -102,8 +111,10 @@ class LinearMove:
     _since: float | None = None
 
     def elapsed(self, t: float) -> float:
-        """Seconds of the profile covered at emulator time ``t``: wall time times the speed
-        scaling (the pendant's slider), which stretches a real move.
+        """
+        Return the seconds of the profile covered at emulator time ``t``.
+
+        Wall time times the speed scaling (the pendant's slider), which stretches a real move.
         """
         since = self.t0 if self._since is None else self._since
         return self._elapsed_s + max(0.0, t - since) * self.scale
@@ -140,8 +151,10 @@ class LinearMove:
                                    max(self.accel_m_s2, 1e-6)) / distance
 
     def speed(self, t: float) -> float:
-        """The TCP's path speed at emulator time ``t`` (m/s of emulator time, the slider's
-        scaling included).
+        """
+        Return the TCP's path speed at emulator time ``t``.
+
+        In m/s of emulator time, the slider's scaling included.
         """
         distance = self.distance_m
         if distance <= 0:
@@ -159,12 +172,12 @@ class LinearMove:
         return [(b - a) / distance for a, b in zip(self.start, self.target, strict=True)]
 
     def pose(self, t: float) -> list[float]:
-        """The TCP pose at emulator time ``t``."""
+        """Return the TCP pose at emulator time ``t``."""
         s = self.fraction(t)
         return [a + s * (b - a) for a, b in zip(self.start, self.target, strict=True)]
 
     def done(self, t: float) -> bool:
-        """True once the TCP is at the target."""
+        """Return True once the TCP is at the target."""
         return self.elapsed(t) >= self.duration_s
 
 
@@ -175,9 +188,11 @@ Motion = LinearMove | BrakingMove | SpeedMove
 @dataclass
 class VacuumModel:
     """
-    The suction cup's vacuum sensor: a digital input bit that goes high ``delay_s`` after
-    the suction output is on with the TCP at or below ``contact_z_m`` (the top of the object),
-    and stays high while suction stays on (the object is held), also after the lift.
+    The suction cup's vacuum sensor.
+
+    A digital input bit that goes high ``delay_s`` after the suction output is on with the TCP
+    at or below ``contact_z_m`` (the top of the object), and stays high while suction stays on
+    (the object is held), also after the lift.
 
     Attributes
     ----------
@@ -317,9 +332,10 @@ class ControllerState:
 
     def decelerate(self, t: float, decel_m_s2: float) -> None:
         """
-        Stop the current move by braking along its path at ``decel_m_s2`` from the speed it
-        has now (``stopl``; a safety stop): the TCP comes to rest ``v**2 / (2 a)`` further on.
-        A stop already braking harder is kept.
+        Stop the current move by braking along its path at ``decel_m_s2``.
+
+        It brakes from the speed it has now (``stopl``; a safety stop): the TCP comes to rest
+        ``v**2 / (2 a)`` further on. A stop already braking harder is kept.
         """
         move = self.move
         if move is None:

@@ -1,7 +1,9 @@
 """
-Motions besides ``movel`` and the pose algebra they need: a stop that brakes along the path
-(:class:`BrakingMove`), a tool-speed move (:class:`SpeedMove`, the ``speedl`` of
-``moveUntilContact``), and ``pose_trans`` / ``pose_inv`` on UR poses (rotation vectors).
+Motions besides ``movel`` and the pose algebra they need.
+
+A stop that brakes along the path (:class:`BrakingMove`), a tool-speed move
+(:class:`SpeedMove`, the ``speedl`` of ``moveUntilContact``), and ``pose_trans`` /
+``pose_inv`` on UR poses (rotation vectors).
 
 Every motion answers ``pose(t)``, ``done(t)``, ``speed(t)`` (path speed, m/s of emulator time),
 ``direction`` (the 6-vector the pose changes by per metre of path) and ``target`` (where it
@@ -15,11 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 __all__ = [
-    'BrakingMove',
-    'SpeedMove',
-    'brake',
-    'pose_inv',
-    'pose_trans',
+    'BrakingMove', 'Matrix', 'SpeedMove', 'brake', 'matrix_to_rotvec', 'pose_inv', 'pose_trans',
     'rotvec_to_matrix',
 ]
 
@@ -27,7 +25,7 @@ Matrix = list[list[float]]
 
 
 def rotvec_to_matrix(rotvec: Sequence[float]) -> Matrix:
-    """The 3x3 rotation of a rotation vector (Rodrigues)."""
+    """Return the 3x3 rotation of a rotation vector (Rodrigues)."""
     angle = math.sqrt(sum(v * v for v in rotvec))
     if angle < 1e-12:
         return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -39,7 +37,7 @@ def rotvec_to_matrix(rotvec: Sequence[float]) -> Matrix:
 
 
 def matrix_to_rotvec(m: Matrix) -> list[float]:
-    """The rotation vector of a 3x3 rotation (angle in [0, pi])."""
+    """Return the rotation vector of a 3x3 rotation (angle in [0, pi])."""
     cos_angle = max(-1.0, min(1.0, (m[0][0] + m[1][1] + m[2][2] - 1.0) / 2.0))
     angle = math.acos(cos_angle)
     if angle < 1e-12:
@@ -77,9 +75,11 @@ def pose_inv(pose: Sequence[float]) -> list[float]:
 @dataclass
 class BrakingMove:
     """
-    A stop (``stopl(a)``, a safety stop, the watchdog's stop): from ``start`` at path speed
-    ``v0`` the pose goes on along ``direction`` (per metre) while the speed falls at ``decel``
-    to zero, after ``v0**2 / (2 decel)`` metres, ``v0 / decel`` emulator seconds from ``t0``.
+    A stop (``stopl(a)``, a safety stop, the watchdog's stop).
+
+    From ``start`` at path speed ``v0`` the pose goes on along ``direction`` (per metre) while
+    the speed falls at ``decel`` to zero, after ``v0**2 / (2 decel)`` metres, ``v0 / decel``
+    emulator seconds from ``t0``.
     """
 
     start: list[float]
@@ -103,16 +103,16 @@ class BrakingMove:
         return self.v0 * tau - 0.5 * self.decel * tau * tau
 
     def pose(self, t: float) -> list[float]:
-        """The pose at emulator time ``t``."""
+        """Return the pose at emulator time ``t``."""
         s = self._travelled(t)
         return [p + s * d for p, d in zip(self.start, self.direction, strict=True)]
 
     def speed(self, t: float) -> float:
-        """The path speed at ``t``."""
+        """Return the path speed at ``t``."""
         return max(0.0, self.v0 - self.decel * max(0.0, t - self.t0))
 
     def done(self, t: float) -> bool:
-        """True once at rest."""
+        """Return True once at rest."""
         return t - self.t0 >= self.stop_time_s
 
     @property
@@ -124,8 +124,10 @@ class BrakingMove:
 @dataclass
 class SpeedMove:
     """
-    ``speedl(xd, a)``: from rest at ``start`` the tool speed ramps at ``accel`` up to
-    ``|xd|`` (the norm of its linear part) and holds it, along ``xd``, until stopped.
+    ``speedl(xd, a)``: a tool-speed move.
+
+    From rest at ``start`` the tool speed ramps at ``accel`` up to ``|xd|`` (the norm of its
+    linear part) and holds it, along ``xd``, until stopped.
     """
 
     start: list[float]
@@ -154,12 +156,12 @@ class SpeedMove:
         return 0.5 * self._norm * ramp + self._norm * (tau - ramp)
 
     def pose(self, t: float) -> list[float]:
-        """The pose at emulator time ``t``."""
+        """Return the pose at emulator time ``t``."""
         s = self._travelled(t)
         return [p + s * d for p, d in zip(self.start, self.direction, strict=True)]
 
     def speed(self, t: float) -> float:
-        """The path speed at ``t``."""
+        """Return the path speed at ``t``."""
         if self.accel <= 0:
             return self._norm
         return min(self._norm, self.accel * max(0.0, t - self.t0))
@@ -176,9 +178,10 @@ class SpeedMove:
 
 def brake(motion: object, t: float, decel: float) -> BrakingMove | None:
     """
-    A :class:`BrakingMove` that takes over ``motion`` (any motion of this package) at time
-    ``t``, or None when it is at rest already (or moves only its orientation: stopped at
-    once).
+    Return a :class:`BrakingMove` that takes over ``motion`` at time ``t``.
+
+    ``motion`` is any motion of this package; None when it is at rest already (or moves only its
+    orientation: stopped at once).
     """
     pose = motion.pose(t)  # type: ignore[attr-defined]
     speed = float(motion.speed(t))  # type: ignore[attr-defined]

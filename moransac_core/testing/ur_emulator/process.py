@@ -1,6 +1,7 @@
 """
-:class:`EmulatorProcess`: a :class:`~moransac_core.testing.ur_emulator.server.UrEmulator` in a
-child process, driven over a pipe.
+:class:`EmulatorProcess`: an emulator in a child process, driven over a pipe.
+
+The emulator is a :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`.
 
 Why a process: ur_rtde's Python constructors (``RTDEReceiveInterface(...)`` and the others)
 hold the GIL while they connect and handshake, so an emulator in the same interpreter cannot
@@ -22,12 +23,15 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, cast
 
 from moransac_core.testing.ur_emulator.model import VacuumModel
 from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError
 
-__all__ = ['EmulatorProcess', 'port_lock', 'serve_stdio']
+__all__ = [
+    'LOCK_PATH', 'EmulatorProcess', 'config_from_json', 'config_to_json', 'port_lock',
+    'serve_stdio',
+]
 
 #: Names the parent may read with :meth:`EmulatorProcess.get` (attributes or properties).
 _READABLE = frozenset({
@@ -52,8 +56,10 @@ LOCK_PATH = Path('/tmp/moransac-ur-emulator.lock')
 @contextlib.contextmanager
 def port_lock(timeout_s: float = 60.0, path: Path = LOCK_PATH) -> Iterator[bool]:
     """
-    Hold an exclusive lock that serialises emulators on this machine (ur_rtde's ports are
-    fixed, so two cannot run at once); yields False when it could not be had in ``timeout_s``.
+    Hold an exclusive lock that serialises emulators on this machine.
+
+    ur_rtde's ports are fixed, so two cannot run at once; yields False when it could not be had
+    in ``timeout_s``.
     """
     with open(path, 'a+') as handle:
         deadline = time.monotonic() + timeout_s
@@ -73,7 +79,7 @@ def port_lock(timeout_s: float = 60.0, path: Path = LOCK_PATH) -> Iterator[bool]
 
 
 def config_to_json(config: EmulatorConfig) -> str:
-    """The config as one JSON object (the vacuum model nested)."""
+    """Return the config as one JSON object (the vacuum model nested)."""
     return json.dumps(dataclasses.asdict(config))
 
 
@@ -89,8 +95,10 @@ def config_from_json(text: str) -> EmulatorConfig:
 
 def serve_stdio(config: EmulatorConfig) -> int:
     """
-    Run an emulator and answer JSON requests ``[verb, name, args]``, one a line on stdin,
-    with ``[status, value]`` lines on stdout, until stdin closes or ``["stop", "", []]``.
+    Run an emulator and answer JSON requests ``[verb, name, args]``, one a line on stdin.
+
+    Answers are ``[status, value]`` lines on stdout, until stdin closes or
+    ``["stop", "", []]``.
     """
     from moransac_core.testing.ur_emulator.server import UrEmulator
 
@@ -170,10 +178,10 @@ class EmulatorProcess:
             self.stop()
             raise EmulatorPortError(98, detail)
 
-    def _read(self, timeout_s: float, what: str) -> list:
+    def _read(self, timeout_s: float, what: str) -> list[Any]:
         process = self._process
         assert process is not None and process.stdout is not None
-        result: list = []
+        result: list[str] = []
 
         def read() -> None:
             line = process.stdout.readline() if process.stdout is not None else ''
@@ -189,9 +197,9 @@ class EmulatorProcess:
             code = process.poll()
             self.stop()
             raise RuntimeError(f'the UR emulator exited (status {code}) during {what}')
-        return json.loads(result[0])
+        return cast('list[Any]', json.loads(result[0]))
 
-    def _request(self, verb: str, name: str, args: tuple, timeout_s: float) -> Any:
+    def _request(self, verb: str, name: str, args: tuple[Any, ...], timeout_s: float) -> Any:
         if self._process is None or self._process.stdin is None:
             raise RuntimeError('the UR emulator process is not running')
         with self._lock:

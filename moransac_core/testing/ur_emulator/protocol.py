@@ -18,17 +18,10 @@ import struct
 from collections.abc import Iterator, Sequence
 
 __all__ = [
-    'HEADER',
-    'INPUT_VARIABLES',
-    'OUTPUT_VARIABLES',
-    'TYPE_FORMATS',
-    'PackageReader',
-    'ProtocolError',
-    'Recipe',
-    'pack_package',
-    'pack_text_message',
-    'pack_values',
-    'unpack_values',
+    'DATA_PACKAGE', 'GET_URCONTROL_VERSION', 'HEADER', 'INPUT_VARIABLES', 'MAX_PACKAGE',
+    'OUTPUT_VARIABLES', 'PAUSE', 'REQUEST_PROTOCOL_VERSION', 'SETUP_INPUTS', 'SETUP_OUTPUTS',
+    'START', 'TEXT_MESSAGE', 'TYPE_FORMATS', 'PackageReader', 'ProtocolError', 'Recipe',
+    'pack_package', 'pack_text_message', 'pack_values', 'parse_names', 'unpack_values',
 ]
 
 HEADER = struct.Struct('>HB')
@@ -148,7 +141,7 @@ def pack_package(kind: int, payload: bytes = b'') -> bytes:
 
 
 def pack_text_message(text: str, source: str = 'emulator', level: int = 1) -> bytes:
-    """An ``'M'`` package (protocol 2: message length, message, source length, source, level)."""
+    """Pack an ``'M'`` package (protocol 2: message length, message, source len, source, level)."""
     message, origin = text.encode()[:255], source.encode()[:255]
     payload = (bytes([len(message)]) + message + bytes([len(origin)]) + origin
                + bytes([level]))
@@ -174,7 +167,7 @@ def pack_values(types: Sequence[str], values: Sequence[object]) -> bytes:
 
 
 def unpack_values(types: Sequence[str], payload: bytes) -> list[object]:
-    """The values of a recipe from its packed payload; ProtocolError when the size is wrong."""
+    """Return a recipe's values from its packed payload; ProtocolError when the size is wrong."""
     fmt = _format(types)
     if struct.calcsize(fmt) != len(payload):
         raise ProtocolError(f'data package of {len(payload)} bytes, the recipe needs '
@@ -207,7 +200,7 @@ class Recipe:
         self.recipe_id = recipe_id if self.valid else 0
 
     def setup_reply(self) -> bytes:
-        """The payload answering the setup: recipe id, comma-separated types."""
+        """Return the payload answering the setup: recipe id, comma-separated types."""
         return bytes([self.recipe_id]) + ','.join(self.types).encode()
 
 

@@ -1,7 +1,8 @@
 """
-The RTDE server of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`: protocol
-version 2, each client with its own output recipe and input recipes; the data packages it
-streams and the inputs it applies (outputs, the speed slider, the registers).
+The RTDE server of :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`.
+
+Protocol version 2, each client with its own output recipe and input recipes; the data
+packages it streams and the inputs it applies (outputs, the speed slider, the registers).
 """
 
 from __future__ import annotations

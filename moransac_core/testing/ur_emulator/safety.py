@@ -1,6 +1,7 @@
 """
-The controller's safety, robot and runtime states as RTDE reports them, and how the emulator
-derives them from the stops in force.
+The controller's safety, robot and runtime states as RTDE reports them.
+
+And how the emulator derives them from the stops in force.
 
 Numbers are those of the RTDE guide and ur_rtde (``getSafetyStatusBits``, ``getSafetyMode``,
 ``getRobotMode``, ``getRuntimeState``). Pure Python.
@@ -11,11 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    'RobotMode',
-    'RuntimeState',
-    'SafetyBit',
-    'SafetyMode',
-    'SafetyStops',
+    'ROBOT_MODE_NAMES', 'SAFETY_MODE_NAMES', 'STOP_BITS', 'RobotMode', 'RuntimeState', 'SafetyBit',
+    'SafetyMode', 'SafetyStops',
 ]
 
 

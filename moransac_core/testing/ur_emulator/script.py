@@ -1,7 +1,8 @@
 """
-The script ports and the model of ur_rtde's control script in
-:class:`~moransac_core.testing.ur_emulator.server.UrEmulator`: programs received on
-30002/30003, the register handshake (``output_int_register_0`` 1 ready, 2 done;
+The script ports and the model of ur_rtde's control script in the emulator.
+
+The emulator is :class:`~moransac_core.testing.ur_emulator.server.UrEmulator`: programs
+received on 30002/30003, the register handshake (``output_int_register_0`` 1 ready, 2 done;
 ``input_int_register_0`` the command; pose, speed and acceleration in the input double
 registers), ``movel`` and ``stopl``.
 """
@@ -157,8 +158,10 @@ class ScriptMixin(EmulatorHost):
 
 def _split_script(buffer: str) -> tuple[str | None, str]:
     """
-    Take one whole program from ``buffer``: a ``def name():`` ... ``end`` block (with an
-    optional ``run program`` line), or one line of script outside a definition.
+    Take one whole program from ``buffer``.
+
+    A ``def name():`` ... ``end`` block (with an optional ``run program`` line), or one line of
+    script outside a definition.
     """
     stripped = buffer.lstrip()
     if not stripped:

@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from types import TracebackType
+from typing import Any
 
 from moransac_core.testing.ur_emulator.cell import CellMixin
 from moransac_core.testing.ur_emulator.client import Client
@@ -117,8 +118,10 @@ class EmulatorConfig:
 
 class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, FaultsMixin):
     """
-    A UR controller on loopback for ur_rtde: RTDE, dashboard and script servers, a control
-    script model, a kinematic arm, a vacuum sensor and fault injection.
+    A UR controller on loopback for ur_rtde.
+
+    RTDE, dashboard and script servers, a control script model, a kinematic arm, a vacuum
+    sensor and fault injection.
 
     Parameters
     ----------
@@ -138,7 +141,7 @@ class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, Faults
         #: Held while reading or changing :attr:`state`.
         self.lock = threading.RLock()
         #: Every command the control script model ran: ``(name, args, emulator time)``.
-        self.commands: list[tuple[str, tuple, float]] = []
+        self.commands: list[tuple[str, tuple[Any, ...], float]] = []
         #: Scripts received on the script ports, in order.
         self.scripts: list[str] = []
         #: Dashboard commands received, in order.
@@ -256,7 +259,7 @@ class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, Faults
             return self.state.move is not None
 
     def output_bit(self, bit: int) -> bool:
-        """A bit of ``actual_digital_output_bits`` (0-7 standard, 16-17 tool)."""
+        """Return a bit of ``actual_digital_output_bits`` (0-7 standard, 16-17 tool)."""
         with self.lock:
             return self.state.output_bit(bit)
 
@@ -324,8 +327,10 @@ class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, Faults
 
     def reset(self) -> None:
         """
-        Clear every fault, close every connection, stop the control script, switch every
-        output off and put the TCP at the start pose: a fresh controller for the next test.
+        Clear every fault, close every connection, stop the control script, reset the cell.
+
+        Switch every output off and put the TCP at the start pose: a fresh controller for the next
+        test.
         """
         self.drop_connection()
         self.resume()
