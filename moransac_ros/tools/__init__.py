@@ -1,10 +1,10 @@
 """
 The ROS tools beside the nodes.
 
-The ROS tools beside the nodes: the demo, the DDS benchmarks, the soak, the Trigger client,
-and the harness they (and the tests) drive nodes with. Each keeps its first command,
-``python -m moransac_ros.<tool>`` (a stub of that name runs it); nothing in the nodes imports
-them.
+The demo, the DDS benchmarks, the soak, the Trigger client, the parameter page, and the
+harness they (and the tests) drive nodes with. Each keeps its first command, ``python -m
+moransac_ros.<tool>`` (a stub of that name calls :func:`run_tool`); nothing in the nodes
+imports them.
 
 * :mod:`~moransac_ros.tools.demo`: the lab frames as a bag, replayed through the nodes.
 * :mod:`~moransac_ros.tools.bench`: latency and drops of the segmenter over DDS.
@@ -15,4 +15,11 @@ them.
 * :mod:`~moransac_ros.tools.param_docs`: docs/PARAMETERS.md from the nodes' parameter specs.
 """
 
-__all__: list[str] = []
+import runpy
+
+__all__ = ['run_tool']
+
+
+def run_tool(name: str) -> None:
+    """Run the tool ``moransac_ros.tools.<name>`` as ``python -m`` would (its stub's command)."""
+    runpy.run_module(f'moransac_ros.tools.{name}', run_name='__main__', alter_sys=True)
