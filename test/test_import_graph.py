@@ -121,3 +121,15 @@ def test_the_nodes_import_no_ros_tool() -> None:
               if module in {f'moransac_ros.{node}' for node in nodes}
               for target in targets if _inside(target, ('moransac_ros.tools',))]
     assert arrows == []
+
+
+def test_the_robot_layer_loads_no_heavy_library() -> None:
+    # ProcessRobot starts a worker process per connect attempt, inside bounds the connect's
+    # timeouts allow for: its imports must stay those of the robot layer (a package's
+    # __init__ that imported its heavy modules eagerly once added half a second to each).
+    code = ('import sys, moransac_core.robot.process_robot, moransac_core.robot.ur_rtde_robot; '
+            "print(sorted(m for m in ('scipy', 'open3d', 'torch', 'sklearn', 'numba') "
+            'if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.strip().splitlines()
+    assert out[-1] == '[]'

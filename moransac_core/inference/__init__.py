@@ -10,25 +10,32 @@ MO-RANSAC inference: the pipeline that runs split, DPC, per-cluster RANSAC and m
 The merge itself (Algorithm 2) is :mod:`moransac_core.inference.merge`; the network is
 :mod:`moransac_core.model`.
 """
+from __future__ import annotations
 
-from moransac_core.geometry.planes import fit_planes_by_label
-from moransac_core.inference.config import (
-    DEFAULT_WEIGHTS,
-    METHOD_VARIANTS,
-    NETWORK_SCOPES,
-    VARIANTS,
-    WEIGHTS_DIR,
-    MORansacConfig,
-)
-from moransac_core.inference.mo_ransac import (
-    STAGES,
-    VOTE_NEIGHBOURS,
-    MORansacSegmenter,
-    assign_part,
-    finish,
-    fit_cluster_planes,
-    split_parts,
-)
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from moransac_core.geometry.planes import (
+        fit_planes_by_label,
+    )
+    from moransac_core.inference.config import (
+        DEFAULT_WEIGHTS,
+        METHOD_VARIANTS,
+        NETWORK_SCOPES,
+        VARIANTS,
+        WEIGHTS_DIR,
+        MORansacConfig,
+    )
+    from moransac_core.inference.mo_ransac import (
+        STAGES,
+        VOTE_NEIGHBOURS,
+        MORansacSegmenter,
+        assign_part,
+        finish,
+        fit_cluster_planes,
+        split_parts,
+    )
 
 __all__ = [
     'DEFAULT_WEIGHTS',
@@ -46,3 +53,29 @@ __all__ = [
     'fit_planes_by_label',
     'split_parts',
 ]
+
+_HOMES = {
+    'fit_planes_by_label': 'moransac_core.geometry.planes',
+    'DEFAULT_WEIGHTS': 'moransac_core.inference.config',
+    'METHOD_VARIANTS': 'moransac_core.inference.config',
+    'NETWORK_SCOPES': 'moransac_core.inference.config',
+    'VARIANTS': 'moransac_core.inference.config',
+    'WEIGHTS_DIR': 'moransac_core.inference.config',
+    'MORansacConfig': 'moransac_core.inference.config',
+    'STAGES': 'moransac_core.inference.mo_ransac',
+    'VOTE_NEIGHBOURS': 'moransac_core.inference.mo_ransac',
+    'MORansacSegmenter': 'moransac_core.inference.mo_ransac',
+    'assign_part': 'moransac_core.inference.mo_ransac',
+    'finish': 'moransac_core.inference.mo_ransac',
+    'fit_cluster_planes': 'moransac_core.inference.mo_ransac',
+    'split_parts': 'moransac_core.inference.mo_ransac',
+}
+"""Where each name lives: the package loads a module only when one of its names is used, so
+that importing one light module of the package (e.g. from the robot's worker) stays light."""
+
+
+def __getattr__(name: str) -> object:
+    """Import the module that defines ``name`` on first use (PEP 562)."""
+    if name in _HOMES:
+        return getattr(importlib.import_module(_HOMES[name]), name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
