@@ -6,8 +6,9 @@ back-projection and rigid transforms.
 """
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from moransac_core.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from moransac_core.geometry.cloud import (
@@ -49,12 +50,7 @@ _HOMES = {
     'fit_plane_svd': 'moransac_core.geometry.planes',
     'point_plane_distance': 'moransac_core.geometry.planes',
 }
-"""Where each name lives: the package loads a module only when one of its names is used, so
-that importing one light module of the package (e.g. from the robot's worker) stays light."""
+"""Where each name lives (:func:`~moransac_core.lazy.lazy_exports` loads it on first use)."""
 
 
-def __getattr__(name: str) -> object:
-    """Import the module that defines ``name`` on first use (PEP 562)."""
-    if name in _HOMES:
-        return getattr(importlib.import_module(_HOMES[name]), name)
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+__getattr__ = lazy_exports(__name__, _HOMES)
