@@ -10,7 +10,6 @@ fields' limits), so the page cannot drift from the code (``test/test_param_docs.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable
 
@@ -38,15 +37,13 @@ def rule(spec: ParamSpec) -> str:
     described = descriptor(spec)
     if described.additional_constraints:
         return described.additional_constraints
-    ranges = list(described.integer_range) + list(described.floating_point_range)
-    if not ranges:
-        return ''
-    low, high = ranges[0].from_value, ranges[0].to_value
-    if math.isinf(high) or abs(high) == 2**31 - 1:
-        return f'>= {_number(low)}'
-    if math.isinf(low) or abs(low) == 2**31 - 1:
-        return f'<= {_number(high)}'
-    return f'[{_number(low)}, {_number(high)}]'
+    if isinstance(spec.default, bool) or (spec.low is None and spec.high is None):
+        return ''  # no range (descriptor declares none either)
+    if spec.high is None:
+        return f'>= {_number(spec.low)}'
+    if spec.low is None:
+        return f'<= {_number(spec.high)}'
+    return f'[{_number(spec.low)}, {_number(spec.high)}]'
 
 
 def _default(value: object) -> str:
