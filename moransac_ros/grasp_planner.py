@@ -41,18 +41,20 @@ that operation first, waits for its abort (``RELEASE_WAIT_S``), then lets go. A
 cloud counts as captured at rest when it arrived ``clear.capture_latency_s`` or more after
 the arm came to rest, by this machine's clock (camera and bag stamps run on other clocks).
 
-Suction rules. The abort rule (the pick's hold rule, :mod:`moransac_core.robot.pick`): a
-pick that aborts stops the arm; while the cup reads sealed or cannot be read, suction stays
-on and the arm at rest, and the node refuses ``~/pick`` and ``~/clear_table`` until the part
-is placed (``~/place``) or released (``~/release``). Only with no seal does the abort switch
-suction off; when that fails (a lost link), the node switches it off right after the next
-reconnect, from a 2 s retry. The held-object rule (shutdown, :meth:`GraspPlannerNode.close`):
-the arm is stopped; suction is switched off only when the vacuum sensor shows no seal
-(nothing held) or the TCP is at the place pose (within ``pick.max_capture_drift_m``);
-otherwise it is left ON, since an object dropped over the clutter from wherever the arm
-stopped is worse than one held, and an error says so and how to release it (``~/release``
-before shutting down, or the pendant). ``~/release`` always switches suction off, wherever
-the arm is. Never in dry run.
+Suction rules. The abort rule (the pick's hold rule, :mod:`moransac_core.robot.pick`): a pick
+that aborts stops the arm; while the cup reads sealed or cannot be read, suction stays on and
+the arm at rest, and the node refuses ``~/pick`` and ``~/clear_table`` until the part is placed
+(``~/place``) or released (``~/release``). Only with no seal does the abort switch suction off;
+when that fails (a lost link), the node switches it off right after the next reconnect, from a
+2 s retry over an I/O-only link (``connect_io``: no control script is uploaded, so the retry
+never takes the arm; ``~/release`` connects the same way, and only ``~/observe``, ``~/place``,
+``~/pick`` and ``~/clear_table`` take the arm). The held-object rule (shutdown,
+:meth:`GraspPlannerNode.close`): the arm is stopped; suction is switched off only when the
+vacuum sensor shows no seal (nothing held) or the TCP is at the place pose (within
+``pick.max_capture_drift_m``); otherwise it is left ON, since an object dropped over the
+clutter from wherever the arm stopped is worse than one held, and an error says so and how to
+release it (``~/release`` before shutting down, or the pendant). ``~/release`` always switches
+suction off, wherever the arm is. Never in dry run.
 
 Diagnostics: every second a DiagnosticArray on ``/diagnostics`` (one status,
 ``moransac: grasp_planner``; :func:`planner_diagnostics`): the robot link (connected, backend,
@@ -336,32 +338,39 @@ class GraspPlannerNode(Node):
 
     # -- robot -------------------------------------------------------------------------
 
-    def _connect(self) -> bool:
+    def _connect(self, motion: bool = True) -> bool:
         """
         Connect to the robot; log and carry on on failure.
 
-        Connect (bounded by ``robot.connect_timeout_s``), afresh after an arm fault (a cleared
-        protective stop leaves the control script stopped); log and carry on on failure.
+        For motion (the default) in full (bounded by ``robot.connect_timeout_s``), afresh
+        after an arm fault (a cleared safety stop leaves the control script stopped). For a
+        release an I/O link is enough (``connect_io``): the arm is not taken, and a program on
+        the pendant is not stopped. Suction an aborted pick could not switch off is switched
+        off once connected.
         """
-        if self._arm_fault is not None:
+        robot = self._robot
+        if motion and self._arm_fault is not None:
             self.get_logger().warning(f'reconnecting after: {self._arm_fault}')
             self._arm_fault = None
-            self._robot.close()
-        if self._robot.is_connected:
+            robot.close()
+        if robot.is_motion_ready if motion else robot.is_connected:
             self._connected = True
             return True
         try:
-            self._robot.connect()
+            if motion:
+                robot.connect()
+            else:
+                robot.connect_io()
             if self._release_pending:
-                self._robot.suction(False)
+                robot.suction(False)
                 self._release_pending = False
                 self.get_logger().warning(
                     'abort rule: suction switched off after reconnecting (a pick that aborts '
                     'releases suction; the aborted pick could not, its link was down)')
-            self._rest_pose = self._robot.tcp_pose()
+            self._rest_pose = robot.tcp_pose()
         except RobotError as exc:
             self.get_logger().error(f'robot not connected: {exc}')
-            self._connected = self._robot.is_connected
+            self._connected = robot.is_connected
             return False
         self._connected = True
         self._rest_since_ns = time.monotonic_ns()
@@ -384,9 +393,10 @@ class GraspPlannerNode(Node):
         self._diagnostics.publish(planner_diagnostics(health, header))
 
     def _retry_release(self) -> None:
+        """Retry a pending suction-off (every 2 s) over an I/O link, the arm not taken."""
         if self._release_pending and self._operation.acquire(blocking=False):
             try:
-                self._connect()
+                self._connect(motion=False)
             finally:
                 self._operation.release()
 
@@ -731,7 +741,7 @@ class GraspPlannerNode(Node):
                 self._publish_state('stopping', response.message)
                 return response
         try:
-            if not self._connect():
+            if not self._connect(motion=False):  # a release needs no control of the arm
                 response.success, response.message = False, 'robot not connected'
             else:
                 try:

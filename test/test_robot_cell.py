@@ -2,10 +2,12 @@
 The cell as the real ur_rtde client meets it, through make_robot's worker process and the
 emulator (issue 14, findings 2, 3 and 5): a TCP or payload other than the configuration's is
 refused at connect (or set, when asked); a controller that stalls after answering the port
-probe fails the connect in bounded time; a safeguard stop mid-pick is its typed error, the
-sealed part kept on the cup, and the arm does not resume the interrupted move when the
-safeguard closes; a stop requested mid-transfer leaves the part held until it is placed
-(issue 24); a worker frozen mid-move starves ur_rtde's watchdog, which stops the arm.
+probe fails the connect in bounded time; a safeguard stop during observe, a pick or clearing
+is its typed error, a sealed part kept on the cup, and the arm does not resume the
+interrupted move when the safeguard closes, whether the dashboard ends the program or refuses
+to (Local mode: the starved watchdog ends it; issue 24); a stop requested mid-transfer leaves
+the part held until it is placed; a release over the I/O link uploads no script; a worker
+frozen mid-move starves ur_rtde's watchdog, which stops the arm.
 """
 
 from __future__ import annotations
@@ -18,18 +20,22 @@ import time
 from collections.abc import Iterator
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from helpers import running_emulator
 from test_robot_faults import APPROACH_CAM, POINT_CAM, _setup
 
+from moransac_core.grasp import GraspCandidates, GraspSelection
 from moransac_core.robot import (
     CellSetupError,
     MotionStoppedError,
     PickController,
+    Robot,
     RobotTimeoutError,
     SafeguardStopError,
     make_robot,
 )
+from moransac_core.robot.clearing import TableClearer
 from moransac_core.robot.process_robot import END_WAIT_S, ProcessRobot
 from moransac_core.testing.ur_emulator.process import EmulatorProcess
 
@@ -95,9 +101,14 @@ def test_a_controller_that_stalls_after_the_probe_fails_the_connect_in_bounded_t
     robot.close()
 
 
-def _stays_after_the_safeguard_closes(emulator: EmulatorProcess) -> None:
-    """Close the light curtain (no reset input: the controller resumes a paused program) and
-    check the arm stays where the safeguard stop left it."""
+def _stays_after_the_safeguard_closes(emulator: EmulatorProcess, dashboard: str) -> None:
+    """Check the program was ended, by the dashboard or (refused) by the starved watchdog;
+    close the light curtain (no reset input: a paused program would resume) and check the arm
+    stays where the safeguard stop left it."""
+    assert not emulator.get('program_running')  # ended, not paused
+    ends = [name for name, _, _ in emulator.get('commands') if name == 'watchdog_stop']
+    assert 'stop' in emulator.get('dashboard_log')
+    assert bool(ends) == (dashboard == 'refused'), ends
     stopped = emulator.get('tcp_pose')
     emulator.call('set_safeguard_stop', False)
     time.sleep(1.5)
@@ -105,35 +116,71 @@ def _stays_after_the_safeguard_closes(emulator: EmulatorProcess) -> None:
     assert emulator.get('tcp_pose') == pytest.approx(stopped, abs=1e-3)
 
 
-def test_a_safeguard_stop_mid_lift_stops_the_pick_and_the_arm_stays_stopped(
-        emulator: EmulatorProcess) -> None:
-    setup, robot = _robot(emulator)
+def _connect(emulator: EmulatorProcess, robot: Robot, dashboard: str) -> None:
+    """Connect; with the dashboard ``refused``, then switch the e-Series to Local mode (the
+    program runs on, as one the pendant started with the ExternalControl URCap would)."""
     robot.connect()
+    if dashboard == 'refused':
+        emulator.call('set_remote_control', False)
+
+
+#: A dashboard that obeys (Remote Control, a CB3) and one that refuses (Local mode).
+DASHBOARDS = pytest.mark.parametrize('dashboard', ['obeys', 'refused'])
+
+
+@DASHBOARDS
+def test_a_safeguard_stop_mid_lift_stops_the_pick_and_the_arm_stays_stopped(
+        emulator: EmulatorProcess, dashboard: str) -> None:
+    setup, robot = _robot(emulator)
+    _connect(emulator, robot, dashboard)
     try:
         emulator.call('fault_on_move', 3, 0.5, 'safeguard_stop')  # the lift, object held
         outcome = PickController(robot, setup).pick(POINT_CAM, APPROACH_CAM, robot.tcp_pose())
         assert not outcome.ok and outcome.stage == 'lift', outcome.reason
         assert isinstance(outcome.error, SafeguardStopError), outcome.reason
+        assert 'could not be ended' not in outcome.reason
         # The object was sealed: the hold rule keeps it on the cup, nothing let go.
         assert outcome.held and not outcome.released, outcome.reason
         assert emulator.get('suction_on') and not emulator.get('releases'), outcome.reason
         # The interrupted lift must not go on by itself.
-        _stays_after_the_safeguard_closes(emulator)
+        _stays_after_the_safeguard_closes(emulator, dashboard)
     finally:
         robot.close()
 
 
+@DASHBOARDS
 def test_a_safeguard_stop_during_observe_ends_the_program_and_the_arm_stays(
-        emulator: EmulatorProcess) -> None:
+        emulator: EmulatorProcess, dashboard: str) -> None:
     setup, robot = _robot(emulator)
     emulator.call('set_pose', [0.45, 0.15, 0.25, math.pi, 0.0, 0.0])
-    robot.connect()
+    _connect(emulator, robot, dashboard)
     try:
         emulator.call('fault_on_move', 1, 0.5, 'safeguard_stop')  # half way to observe
-        with pytest.raises(SafeguardStopError):
+        with pytest.raises(SafeguardStopError) as stopped:
             PickController(robot, setup).observe()
-        assert not emulator.get('program_running')  # ended, not paused
-        _stays_after_the_safeguard_closes(emulator)
+        assert 'could not be ended' not in str(stopped.value)
+        _stays_after_the_safeguard_closes(emulator, dashboard)
+    finally:
+        robot.close()
+
+
+@DASHBOARDS
+def test_a_safeguard_stop_while_clearing_stops_it_and_the_arm_stays(
+        emulator: EmulatorProcess, dashboard: str) -> None:
+    setup, robot = _robot(emulator)
+    _connect(emulator, robot, dashboard)
+    point, approach = np.array([POINT_CAM]), np.array([APPROACH_CAM])
+    selection = GraspSelection(GraspCandidates(np.array([0.1]), point, approach,
+                                               np.array([1])), (), 1, None, None)
+    try:
+        emulator.call('fault_on_move', 1, 0.5, 'safeguard_stop')  # on the way to the object
+        report = TableClearer(PickController(robot, setup)).clear(
+            lambda: (selection, robot.tcp_pose()))
+        (attempt,) = report.attempts
+        assert isinstance(attempt.outcome.error, SafeguardStopError), report.stopped
+        assert 'could not be ended' not in attempt.outcome.reason
+        assert report.stopped.startswith('arm fault'), report.stopped
+        _stays_after_the_safeguard_closes(emulator, dashboard)
     finally:
         robot.close()
 
@@ -175,6 +222,28 @@ def test_a_stop_mid_transfer_holds_the_part_and_its_payload_until_it_is_placed(
         assert emulator.get('payload')[0] == pytest.approx(tool_kg)  # the tool alone again
     finally:
         picking.join(10.0)
+        robot.close()
+
+
+def test_a_release_over_the_io_link_uploads_no_script_and_takes_no_arm(
+        emulator: EmulatorProcess) -> None:
+    # What the node's release retry and ~/release do (finding 4 of issue 24).
+    _, robot = _robot(emulator)
+    robot.connect()
+    robot.suction(True)
+    robot.close()  # the link dropped; the control script stops with its watchdog
+    assert _wait(lambda: not emulator.get('program_running'), 3.0)
+    scripts = len(emulator.get('scripts'))
+    robot.connect_io()
+    try:
+        assert robot.is_connected and not robot.is_motion_ready
+        robot.suction(False)
+        assert not emulator.get('suction_on')
+        assert len(emulator.get('scripts')) == scripts  # nothing uploaded, no program ended
+        assert not emulator.get('program_running')
+        robot.connect()  # motion needs the full link: the script is uploaded now
+        assert len(emulator.get('scripts')) == scripts + 1 and robot.is_motion_ready
+    finally:
         robot.close()
 
 

@@ -26,6 +26,7 @@ from test_robot_emulator import bounded, construct, disconnect, wait
 
 from moransac_core.robot.errors import RobotTimeoutError
 from moransac_core.robot.ur_rtde_robot import probe_controller
+from moransac_core.testing.ur_emulator.dashboard import LOCAL_MODE_REFUSAL
 from moransac_core.testing.ur_emulator.model import LinearMove, VacuumModel
 from moransac_core.testing.ur_emulator.process import EmulatorProcess, port_lock
 from moransac_core.testing.ur_emulator.server import EmulatorConfig, EmulatorPortError
@@ -499,6 +500,33 @@ def test_e_series_target_payload_and_manual_safeguard_reset(e_series: EmulatorPr
         assert wait(lambda: e_series.get('tcp_pose') == pytest.approx(FAR), 5.0)
     finally:
         disconnect(control, receive)
+
+
+def test_local_mode_refuses_the_dashboard_and_network_programs(
+        e_series: EmulatorProcess) -> None:
+    import rtde_control
+
+    control = construct(rtde_control.RTDEControlInterface)  # uploaded in Remote Control
+    try:
+        assert _dashboard('is in remote control') == 'true'
+        e_series.call('set_remote_control', False)  # the pendant's toggle
+        assert _dashboard('is in remote control') == 'false'
+        for command in ('stop', 'play', 'pause', 'power on', 'brake release'):
+            assert _dashboard(command) == LOCAL_MODE_REFUSAL, command
+        assert _dashboard('robotmode') == 'Robotmode: RUNNING'  # queries are answered
+        # The program already running runs on: it moves the arm, a dashboard stop does not
+        # end it, and no program sent over the network replaces it.
+        assert bounded(control.moveL, FAR, 0.25, 1.2, True)
+        assert wait(lambda: e_series.get('moving'))
+        with socket.create_connection((HOST, 30002), timeout=2.0) as conn:
+            conn.sendall(b'def other():\n  textmsg("hi")\nend\n')
+        assert wait(lambda: len(e_series.get('scripts')) == 2)
+        assert e_series.get('program_running') and e_series.get('moving')
+        e_series.call('set_remote_control', True)
+        assert _dashboard('stop') == 'Stopped'
+        assert not e_series.get('program_running')
+    finally:
+        disconnect(control)
 
 
 def test_a_wall_clock_watchdog_counts_wall_seconds(e_series: EmulatorProcess) -> None:

@@ -37,6 +37,7 @@ from moransac_core.robot import (
     VacuumError,
     make_robot,
 )
+from moransac_core.robot.ur_rtde_robot import watchdog_stop_bound_s
 
 pytestmark = pytest.mark.realtime  # its bounds are wall-clock seconds
 
@@ -69,6 +70,24 @@ class Rig:
         self.payload = RobotConfig().payload_kg
         self.kicks = 0
         self.runtime = 2  # getRuntimeState: playing
+        self.watchdog_hz = 0.0  # setWatchdog's: a program unkicked for 1 / hz is stopped
+        self.last_kick = 0.0
+        self.dashboard: str | Exception = 'Stopped'  # the dashboard's answer to 'stop'
+        self.dashboard_calls: list[str] = []
+
+    def runtime_state(self) -> int:
+        """The runtime state, with the program stopped by a starved watchdog."""
+        if self.watchdog_hz and time.monotonic() - self.last_kick > 1.0 / self.watchdog_hz:
+            self.runtime = 1
+        return self.runtime
+
+    def dashboard_command(self, ip: str, command: str, timeout_s: float) -> str:
+        self.dashboard_calls.append(command)
+        if isinstance(self.dashboard, Exception):
+            raise self.dashboard
+        if command == 'stop' and self.dashboard.startswith('Stopped'):
+            self.runtime = 1
+        return self.dashboard
 
     def enter(self, name: str, *args: object) -> None:
         self.calls.append((name, args))
@@ -102,6 +121,10 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
         FLAG_UPLOAD_SCRIPT = 1
         FLAG_USE_EXT_UR_CAP = 2  # ur_rtde 1.6: UPLOAD_SCRIPT 1, USE_EXT_UR_CAP 2, VERBOSE 4
 
+        def __init__(self, *args: object) -> None:
+            super().__init__(*args)
+            rig.runtime, rig.watchdog_hz = 2, 0.0  # a fresh control script, no watchdog yet
+
         def moveL(self, pose, speed, accel, asynchronous):
             rig.enter('moveL', pose, speed, accel, asynchronous)
             if rig.arrive:
@@ -127,10 +150,12 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
 
         def setWatchdog(self, hz):
             rig.enter('setWatchdog', hz)
+            rig.watchdog_hz, rig.last_kick = hz, time.monotonic()
             return True
 
         def kickWatchdog(self):
             rig.kicks += 1
+            rig.last_kick = time.monotonic()
             return True
 
     class Receive(Base):
@@ -165,7 +190,7 @@ def _modules(rig: Rig) -> dict[str, types.ModuleType]:
             return rig.payload
 
         def getRuntimeState(self):
-            return rig.runtime
+            return rig.runtime_state()
 
         def isProtectiveStopped(self):
             return bool(rig.safety_bits >> 2 & 1)
@@ -202,6 +227,8 @@ def rig(monkeypatch: pytest.MonkeyPatch):
     rig = Rig()
     for name, module in _modules(rig).items():
         monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.setattr('moransac_core.robot.ur_rtde_robot.dashboard_command',
+                        rig.dashboard_command)
     yield rig
     rig.release.set()  # let hung fake calls finish
 
@@ -241,6 +268,25 @@ def test_connect_opens_all_three_and_close_disconnects(rig: Rig) -> None:
                                        'RTDEIOInterface.disconnect',
                                        'RTDEReceiveInterface.disconnect']
     assert not robot.is_connected and not robot.is_live
+
+
+def test_an_io_link_switches_outputs_without_taking_the_arm(rig: Rig) -> None:
+    # A release after an abort: constructing the control interface uploads the control
+    # script, which stops any program on the pendant and takes the arm.
+    robot = _robot()
+    robot.connect_io()
+    assert [name for name, _ in rig.calls] == ['RTDEReceiveInterface', 'RTDEIOInterface']
+    assert robot.is_connected and not robot.is_motion_ready and not robot.is_live
+    robot.suction(False)  # confirmed on the output bits, over the IO interface
+    robot.stop()  # no program of this driver runs: nothing to stop, nothing sent
+    with pytest.raises(RobotConnectionError, match='call connect'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    assert 'RTDEControlInterface' not in rig.names() and rig.kicks == 0
+    robot.connect()  # motion: opened again in full
+    assert robot.is_motion_ready and rig.names().count('RTDEControlInterface') == 1
+    robot.connect_io()  # connected already: left as it is
+    assert rig.names().count('RTDEReceiveInterface') == 2
+    robot.close()
 
 
 def test_external_control_urcap_flags(rig: Rig) -> None:
@@ -665,6 +711,63 @@ def test_stop_sends_stopl(rig: Rig) -> None:
     robot.connect()
     robot.stop()
     assert rig.calls[-1] == ('stopL', (3.0,))
+
+
+SAFEGUARD = 1 | 1 << 4  # normal mode and a safeguard stop
+
+
+def test_a_safety_stop_ends_the_program_through_the_dashboard(rig: Rig) -> None:
+    # A safeguard stop only pauses the program: the paused script reads no stopL, and the
+    # interrupted move resumes when the safeguard closes unless the program is ended.
+    robot = _robot()
+    robot.connect()
+    rig.safety_bits = SAFEGUARD
+    robot.stop()
+    assert rig.dashboard_calls == ['stop'] and 'stopL' not in rig.names()
+    assert rig.runtime == 1
+    kicks = rig.kicks
+    time.sleep(0.25)
+    assert rig.kicks == kicks  # the watchdog is left to starve as well
+    rig.safety_bits = 1
+    with pytest.raises(RobotConnectionError, match='reconnect'):
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    assert 'moveL' not in rig.names()
+
+
+@pytest.mark.parametrize('answer', [
+    'Command is not allowed due to the robot being in local control',  # e-Series, Local mode
+    RobotTimeoutError('dashboard at 10.0.0.9: no answer within 0.3 s'),
+])
+def test_without_the_dashboard_the_starved_watchdog_ends_the_program(
+        rig: Rig, answer: str | Exception) -> None:
+    robot = _robot(watchdog_hz=5.0, move_timeout_margin_s=30.0)
+    robot.connect()
+    rig.dashboard, rig.arrive = answer, False
+    threading.Timer(0.2, lambda: setattr(rig, 'safety_bits', SAFEGUARD)).start()
+    start = time.monotonic()
+    with pytest.raises(SafeguardStopError) as stopped:
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    elapsed = time.monotonic() - start
+    assert 'could not be ended' not in str(stopped.value), stopped.value
+    assert rig.runtime == 1 and rig.dashboard_calls == ['stop']
+    # The program ends one watchdog period (0.2 s) after the last kick; the stop waits for no
+    # more than the bound (two periods and 0.5 s) on top of the move's 0.2 s.
+    assert elapsed < 0.2 + watchdog_stop_bound_s(robot.config) + 0.3, elapsed
+
+
+def test_a_program_nothing_ends_is_said_to_need_the_pendant(rig: Rig) -> None:
+    robot = _robot(watchdog_hz=0.0)
+    robot.connect()
+    rig.dashboard, rig.safety_bits = 'Command is not allowed', SAFEGUARD
+    with pytest.raises(RobotError, match=r'watchdog_hz is 0.*end the program on the pendant'):
+        robot.stop()
+    robot = _robot(watchdog_hz=5.0)
+    robot.connect()
+    rig.watchdog_hz = 0.0  # a controller that does not act on the starved watchdog
+    start = time.monotonic()
+    with pytest.raises(RobotError, match=r'still runs.*end the program on the pendant'):
+        robot.stop()
+    assert time.monotonic() - start >= watchdog_stop_bound_s(robot.config)
 
 
 def test_dry_run_opens_receive_only_and_sends_nothing(rig: Rig) -> None:

@@ -30,7 +30,7 @@ from test_ros_grasp_services import Cell, _cloud
 from visualization_msgs.msg import Marker, MarkerArray
 
 from moransac_core.geometry.transforms import quaternion_to_matrix, rotvec_to_matrix
-from moransac_core.robot import RobotError, RobotSetup, plan_pick
+from moransac_core.robot import RobotConnectionError, RobotError, RobotSetup, plan_pick
 from moransac_core.robot.frames import FramesConfig, FrameTransform, waypoint_transforms
 from moransac_ros.grasp_planner import GraspPlannerNode, grasp_planner_specs
 from moransac_ros.markers import WAYPOINT_LIFETIME_S, waypoint_markers
@@ -369,10 +369,16 @@ def test_a_reconnect_after_an_aborted_pick_releases_under_the_abort_rule(
         robot.suction(True)
         robot.close()  # the link dropped before the aborted pick could switch suction off
         node._release_pending = True  # what _after_attempt books for such a pick
+        before = len(robot.log)
         node._retry_release()  # the 2 s timer
         assert robot.is_connected and not robot.suction_on
-        assert ('suction', (False,)) in robot.log
-        assert not node._release_pending
+        # Over an I/O link: the retry does not take the arm (on a UR: no control script).
+        assert robot.log[before:before + 2] == [('connect_io', ()), ('suction', (False,))]
+        assert not robot.is_motion_ready and not node._release_pending
+        with pytest.raises(RobotConnectionError, match='I/O only'):
+            robot.move_linear(robot.tcp_pose(), 0.1, 0.5)
+        assert node._connect()  # what ~/observe, ~/place and ~/pick do first: in full
+        assert robot.log[-1] == ('connect', ()) and robot.is_motion_ready
         node.close()
     err = capfd.readouterr().err
     assert 'abort rule: suction switched off after reconnecting' in err

@@ -67,9 +67,30 @@ class Robot(ABC):
         """True when commands reach a real arm (a connected-for-real ur_rtde backend)."""
         return False
 
+    @property
+    def is_motion_ready(self) -> bool:
+        """True when connected with what moves need, not only :meth:`connect_io`'s link."""
+        return self.is_connected
+
     @abstractmethod
     def connect(self) -> None:
-        """Open the link (bounded in time); raise RobotConnectionError or RobotTimeoutError."""
+        """
+        Open the link for motion (bounded in time).
+
+        Raise RobotConnectionError or RobotTimeoutError. A link :meth:`connect_io` opened is
+        opened again in full.
+        """
+
+    def connect_io(self) -> None:
+        """
+        Open what reading inputs and switching outputs needs, without taking the arm.
+
+        For a release after an abort: on a UR no control script is uploaded (which would stop a
+        program on the pendant and take the arm) and moves are refused until :meth:`connect`.
+        A connected robot is left as it is. Backends without the distinction connect in full.
+        """
+        if not self.is_connected:
+            self.connect()
 
     @abstractmethod
     def close(self) -> None:

@@ -58,6 +58,7 @@ from moransac_core.robot.errors import RobotConnectionError, RobotError, RobotTi
 from moransac_core.robot.interface import Robot
 from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
+from moransac_core.robot.ur_rtde_robot import stop_bound_s
 
 __all__ = ['END_WAIT_S', 'SLACK_S', 'START_TIMEOUT_S', 'DriverFactory', 'ProcessRobot',
            'describe_exit']
@@ -79,8 +80,9 @@ _SETTLE_PERIODS = 10  # UrRtdeRobot's wait, in RTDE periods, after a refused mov
 #: The errors a worker's failure is raised as in the parent, by class name.
 _ERRORS: dict[str, type[RobotError]] = {name: getattr(errors, name) for name in errors.__all__}
 #: What the parent may ask of the worker: ``name -> is it a property``.
-_OFFERED = {'connect': False, 'tcp_pose': False, 'move_linear': False,
-            'move_until_contact': False, 'suction': False, 'blow_off': False,
+_OFFERED = {'connect': False, 'connect_io': False, 'is_motion_ready': True,
+            'tcp_pose': False, 'move_linear': False, 'move_until_contact': False,
+            'suction': False, 'blow_off': False,
             'vacuum_ok': False, 'stop': False, 'is_connected': True, 'is_live': True,
             'watch_vacuum': False, 'clear_stop': False, 'set_payload': False}
 
@@ -310,8 +312,13 @@ class ProcessRobot(CommandGate, Robot):
 
     @property
     def io_deadline_s(self) -> float:
-        """The parent's bound on a read, an output or a stop."""
+        """The parent's bound on a read or an output."""
         return self.config.io_timeout_s + SLACK_S
+
+    @property
+    def stop_deadline_s(self) -> float:
+        """The parent's bound on a stop: stopL, or the end of a paused program."""
+        return stop_bound_s(self.config) + SLACK_S
 
     @property
     def connect_deadline_s(self) -> float:
@@ -347,14 +354,15 @@ class ProcessRobot(CommandGate, Robot):
         Return the parent's bound on a move.
 
         The bound covers the worker's own bound at the slowest speed scaling it waits for (the
-        move's duration plus the margin, over ``min_speed_scaling``), its reads, the stopL it
-        sends past that bound, its settling.
+        move's duration plus the margin, over ``min_speed_scaling``), its reads, the stop it
+        sends past that bound or after a safety stop (:func:`stop_bound_s`), its settling.
         """
         cfg = self.config
         duration = move_duration_s(np.asarray(start, dtype=float),
                                    np.asarray(target, dtype=float), speed_m_s, accel_m_s2)
         return ((duration + cfg.move_timeout_margin_s) / cfg.min_speed_scaling
-                + 4 * cfg.io_timeout_s + _SETTLE_PERIODS / cfg.rtde_frequency_hz + SLACK_S)
+                + 4 * cfg.io_timeout_s + stop_bound_s(cfg)
+                + _SETTLE_PERIODS / cfg.rtde_frequency_hz + SLACK_S)
 
     # -- the worker --------------------------------------------------------------------------
 
@@ -437,23 +445,48 @@ class ProcessRobot(CommandGate, Robot):
         except RobotError:
             return True
 
+    @property
+    def is_motion_ready(self) -> bool:
+        """True when the worker's robot is connected for motion, not for I/O only."""
+        if self._worker is None:
+            return False
+        try:
+            return bool(self._call('is_motion_ready', 'is_motion_ready'))
+        except RobotError:
+            return False
+
     def connect(self) -> None:
         """
         Start a fresh worker and connect it (``connect_retries`` inside the worker).
 
         Raises what the worker's connect raised, RobotTimeoutError when the worker froze (it is
-        killed), RobotConnectionError when it died. A connected robot is left as it is.
+        killed), RobotConnectionError when it died. A robot connected for motion is left as it
+        is; one :meth:`connect_io` connected gets a fresh worker.
+        """
+        with self._lock:
+            if self.is_motion_ready:
+                return
+            self._fresh_worker('connect')
+
+    def connect_io(self) -> None:
+        """
+        Start a fresh worker and open its I/O link only (:meth:`UrRtdeRobot.connect_io`).
+
+        A connected robot is left as it is.
         """
         with self._lock:
             if self.is_connected:
                 return
+            self._fresh_worker('connect_io')
+
+    def _fresh_worker(self, name: str) -> None:
+        self.close()
+        self._worker = self._start()
+        try:
+            self._call(name, name, timeout_s=self.connect_deadline_s)
+        except RobotError:
             self.close()
-            self._worker = self._start()
-            try:
-                self._call('connect', 'connect', timeout_s=self.connect_deadline_s)
-            except RobotError:
-                self.close()
-                raise
+            raise
 
     def close(self) -> None:
         """Ask the worker to disconnect (bounded), then end it; never hangs, never raises."""
@@ -574,4 +607,4 @@ class ProcessRobot(CommandGate, Robot):
         if self.dry_run:
             self._withheld('stop')
             return
-        self._call('stopL', 'stop')
+        self._call('stopL', 'stop', timeout_s=self.stop_deadline_s)

@@ -176,6 +176,7 @@ class SimRobot(Robot):
         self._commands = 0
         self._grip_at: float | None = None  # fake time vacuum is (or would be) reached
         self._in_air = False  # without a surface model: during a contact move
+        self._io_only = False  # connect_io's link: outputs and reads, no moves
 
     @property
     def commands(self) -> list[str]:
@@ -187,8 +188,24 @@ class SimRobot(Robot):
         """See :meth:`Robot.is_connected`."""
         return self._connected
 
+    @property
+    def is_motion_ready(self) -> bool:
+        """See :meth:`Robot.is_motion_ready`."""
+        return self._connected and not self._io_only
+
     def connect(self) -> None:
         """See :meth:`Robot.connect`."""
+        self._open('connect')
+        self._io_only = False
+
+    def connect_io(self) -> None:
+        """See :meth:`Robot.connect_io`: moves are refused until :meth:`connect`."""
+        if self._connected:
+            return
+        self._open('connect_io')
+        self._io_only = True
+
+    def _open(self, name: str) -> None:
         self._connects += 1
         if self._connects <= self.faults.hang_connect:
             self.clock.sleep(self.connect_timeout_s)
@@ -197,7 +214,7 @@ class SimRobot(Robot):
         if self._connects <= self.faults.hang_connect + self.faults.fail_connect:
             raise RobotConnectionError('sim: connection refused')
         self._connected = True
-        self.log.append(('connect', ()))
+        self.log.append((name, ()))
 
     def close(self) -> None:
         """See :meth:`Robot.close`."""
@@ -220,6 +237,12 @@ class SimRobot(Robot):
             self._connected = False
             raise RobotConnectionError(f'sim: connection dropped after {limit} commands')
 
+    def _motion_link(self) -> None:
+        """Raise unless connected for motion (moves and the payload need the control link)."""
+        if self._connected and self._io_only:
+            raise RobotConnectionError('sim: connected for I/O only (connect_io); connect() '
+                                       'before moving')
+
     def _record(self, name: str, *args: object) -> None:
         self._link()
         self.log.append((name, args))
@@ -238,6 +261,7 @@ class SimRobot(Robot):
         """See :meth:`Robot.move_linear`."""
         target = check_pose(pose, self.safety, 'move_linear')
         check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
+        self._motion_link()
         self._record('move_linear', tuple(float(v) for v in target), float(speed_m_s),
                      float(accel_m_s2))
         self._moves += 1
@@ -278,6 +302,7 @@ class SimRobot(Robot):
         """
         if mode not in ('vacuum', 'force'):
             raise ValueError(f"contact mode must be 'vacuum' or 'force', got {mode!r}")
+        self._motion_link()
         self._grip_at = None if self._grip_at is None or self.clock.now() < self._grip_at \
             else self._grip_at  # a seal already made stays; one pending was in the air
         start = self.pose.copy()
@@ -346,6 +371,7 @@ class SimRobot(Robot):
 
     def set_payload(self, mass_kg: float, cog_m: Sequence[float]) -> None:
         """See :meth:`Robot.set_payload`: recorded in :attr:`payload`."""
+        self._motion_link()
         self._record('set_payload', float(mass_kg), tuple(float(v) for v in cog_m))
         self.payload = (float(mass_kg), tuple(float(v) for v in cog_m))
 

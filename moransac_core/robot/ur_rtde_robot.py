@@ -68,7 +68,8 @@ from moransac_core.robot.safety import CommandGate
 from moransac_core.robot.sim import move_duration_s
 
 __all__ = ['DASHBOARD_PORT', 'RTDE_PORT', 'UrRtdeRobot', 'dashboard_command', 'import_rtde',
-           'probe_controller', 'rotation_angle', 'safety_error']
+           'probe_controller', 'rotation_angle', 'safety_error', 'stop_bound_s',
+           'watchdog_stop_bound_s']
 
 log = logging.getLogger(__name__)
 
@@ -203,6 +204,28 @@ def safety_error(what: str, bits: int) -> ProtectiveStopError | None:
         if bits >> bit & 1:
             return kind(f'{what}: {why}')
     return None
+
+
+def watchdog_stop_bound_s(config: RobotConfig) -> float:
+    """
+    Return how long a starved RTDE watchdog may take to end the program (0: none is set).
+
+    The controller acts 1 / ``watchdog_hz`` after the last kick; two periods and half a
+    second are allowed, since its reaction is not specified closer than a period.
+    """
+    hz = config.watchdog_hz
+    return 2.0 / hz + 0.5 if hz > 0 else 0.0
+
+
+def stop_bound_s(config: RobotConfig) -> float:
+    """
+    Return the longest :meth:`UrRtdeRobot.stop` may take.
+
+    A safety-status read, the kick thread's end and the dashboard's connect, greeting and
+    answer (each within ``io_timeout_s``), then the watchdog's stop
+    (:func:`watchdog_stop_bound_s`) and a last runtime-state read.
+    """
+    return 6 * config.io_timeout_s + watchdog_stop_bound_s(config)
 
 
 def _disconnect_quietly(interface: Any) -> None:
@@ -352,15 +375,39 @@ class UrRtdeRobot(CommandGate, Robot):
 
     # -- link ----------------------------------------------------------------------------
 
+    @property
+    def is_motion_ready(self) -> bool:
+        """True when connected with the control interface (or in dry run), not for I/O only."""
+        return self.is_connected and (self.dry_run or self._control is not None)
+
     def connect(self) -> None:
         """
         Open the interfaces, each constructor bounded by ``connect_timeout_s``.
 
         Tries ``1 + connect_retries`` times; raises RobotTimeoutError when the last attempt
-        hung, RobotConnectionError when it failed, DriverMissingError without ur_rtde.
+        hung, RobotConnectionError when it failed, DriverMissingError without ur_rtde. A link
+        :meth:`connect_io` opened is opened again in full.
+        """
+        if self.is_motion_ready:
+            return
+        mode = 'DRY RUN (receive only, nothing moves)' if self.dry_run else 'MOTION ENABLED'
+        self._connect_with(self._open, mode)
+
+    def connect_io(self) -> None:
+        """
+        Open the receive and IO interfaces only: inputs read, outputs switch, the arm not taken.
+
+        No control script is uploaded (the upload stops a program on the pendant and takes
+        the arm) and no watchdog is set; moves, stops and the payload need :meth:`connect`.
+        For a release after an abort. A connected robot is left as it is.
         """
         if self.is_connected:
             return
+        self._connect_with(self._open_io, 'I/O ONLY (outputs and reads, the arm not taken)')
+
+    def _connect_with(self, opener: Callable[[ModuleType, ModuleType, ModuleType], None],
+                      mode: str) -> None:
+        """Close, then try ``opener`` ``1 + connect_retries`` times (see :meth:`connect`)."""
         self.close()
         modules = import_rtde()
         cfg = self.config
@@ -368,7 +415,7 @@ class UrRtdeRobot(CommandGate, Robot):
         last: RobotConnectionError | None = None
         for attempt in range(1, attempts + 1):
             try:
-                self._open(*modules)
+                opener(*modules)
             except (RegistersInUseError, CellSetupError):
                 self.close()
                 raise  # another client holds the registers, or the cell is set up
@@ -381,12 +428,27 @@ class UrRtdeRobot(CommandGate, Robot):
                 if attempt < attempts:
                     time.sleep(cfg.retry_delay_s)
                 continue
-            mode = 'DRY RUN (receive only, nothing moves)' if cfg.dry_run else 'MOTION ENABLED'
             log.warning('connected to UR at %s: %s', cfg.ip, mode)
             return
         assert last is not None
         raise type(last)(f'cannot connect to UR at {cfg.ip} after {attempts} attempt(s): '
                          f'{last}') from last
+
+    def _open_io(self, control_mod: ModuleType, receive_mod: ModuleType,
+                 io_mod: ModuleType) -> None:
+        """Construct the receive interface and, unless in dry run, the IO interface."""
+        cfg = self.config
+        self._script_stopped = False
+        probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
+        if probe:
+            probe_controller(cfg.ip, cfg.connect_timeout_s)
+        self._receive = self._construct('RTDEReceiveInterface', receive_mod.RTDEReceiveInterface,
+                                        cfg.ip, cfg.rtde_frequency_hz)
+        if cfg.dry_run:
+            return
+        if probe:
+            probe_controller(cfg.ip, cfg.connect_timeout_s)
+        self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
 
     def _open(self, control_mod: ModuleType, receive_mod: ModuleType,
               io_mod: ModuleType) -> None:
@@ -541,11 +603,8 @@ class UrRtdeRobot(CommandGate, Robot):
         # A call abandoned past its bound may still be inside an interface: give it the
         # I/O bound to return before the interface is disconnected under it (ur_rtde then
         # crashes the process).
-        self._watchdog_stop.set()
         deadline = time.monotonic() + self.config.io_timeout_s
-        if self._watchdog is not None:
-            self._watchdog.join(self.config.io_timeout_s)
-            self._watchdog = None
+        self._stop_kicking()
         for thread in self._abandoned:
             thread.join(max(0.0, deadline - time.monotonic()))
         self._abandoned = [thread for thread in self._abandoned if thread.is_alive()]
@@ -935,23 +994,81 @@ class UrRtdeRobot(CommandGate, Robot):
                          f'after two tries; {device} may still be on')
 
     def stop(self) -> None:
-        """``stopL`` with ``stop_accel_m_s2``."""
+        """
+        ``stopL`` with ``stop_accel_m_s2``; after a safety stop, end the program instead.
+
+        A safety stop (a safeguard stop above all) only pauses the program, which resumes the
+        interrupted move once the safeguard closes (automatic reset), and a paused script reads
+        no command: ur_rtde does not even send stopL or stopScript then (it finds the script
+        not running). So the program is ended (:meth:`_end_program`) and the next move needs
+        a reconnect, which uploads the script again.
+        """
         if self.dry_run:
             self._withheld('stop')
             return
+        if self._control is None and self._io is not None:
+            log.info('stop: connected for I/O only, no program of this driver runs at %s',
+                     self.config.ip)
+            return
         if self._safety_holds_arm():
-            # The safety system has stopped the arm; a safeguard stop only pauses the
-            # program, which would resume the interrupted move once the safeguard closes, and
-            # a paused script reads no stopL. The dashboard's stop ends the program instead
-            # (the next connect uploads it again).
-            self._script_stopped = True  # reconnect (a fresh script) before moving again
-            answer = self._call('dashboard stop', dashboard_command, self.config.ip, 'stop',
-                                self.config.io_timeout_s, timeout_s=self.config.io_timeout_s
-                                + 0.5)
-            if not answer.lower().startswith('stopped'):
-                raise RobotError(f'dashboard stop: {answer!r}')
+            self._end_program()
             return
         self._control_call('stopL', 'stopL', self.config.stop_accel_m_s2)
+
+    def _end_program(self) -> None:
+        """
+        End the program the safety system paused: the dashboard's stop, else the watchdog.
+
+        The watchdog's kicks stop first. The dashboard's ``stop`` ends the program at once where
+        the dashboard obeys (Remote Control on an e-Series; a CB3 always). Where it refuses
+        (Local mode, the ExternalControl URCap's usual set-up) or cannot be reached, the
+        starved RTDE watchdog ends it: ur_rtde sets it with the action "stop", which the
+        controller takes 1 / ``watchdog_hz`` after the last kick; this waits up to
+        :func:`watchdog_stop_bound_s` for the runtime state to read stopped. RobotError when
+        neither ended it (or no watchdog is set), saying so.
+        """
+        self._script_stopped = True  # reconnect (a fresh script) before moving again
+        self._stop_kicking()
+        cfg = self.config
+        try:
+            answer = dashboard_command(cfg.ip, 'stop', cfg.io_timeout_s)
+        except RobotError as error:
+            answer = str(error)
+        if answer.lower().startswith('stopped'):
+            return
+        why = f'the dashboard did not end the program ({answer!r})'
+        if cfg.watchdog_hz <= 0:
+            raise RobotError(f'{why}, and robot.watchdog_hz is 0, so nothing else can: end '
+                             'the program on the pendant before the stop is reset')
+        bound = watchdog_stop_bound_s(cfg)
+        log.warning('%s: ending it through the RTDE watchdog (kicks stopped; the controller '
+                    'stops the program %.2g s after the last kick)', why, 1.0 / cfg.watchdog_hz)
+        receive, period = self._need('receive'), 1.0 / cfg.rtde_frequency_hz
+        deadline, runtime = time.monotonic() + bound, None
+        while True:
+            if self.on_poll is not None:
+                self.on_poll()  # ProcessRobot's heartbeat: this worker is alive
+            try:
+                runtime = int(self._bounded('getRuntimeState', receive.getRuntimeState,
+                                            timeout_s=cfg.io_timeout_s))
+            except Exception as error:  # the wait goes on to its bound
+                log.debug('getRuntimeState: %s', error)
+            if runtime == _RUNTIME_STOPPED:
+                log.warning('the RTDE watchdog ended the program at %s', cfg.ip)
+                return
+            if time.monotonic() >= deadline:
+                break
+            time.sleep(max(period, _POLL_PERIOD_S))
+        raise RobotError(f'{why}, and it still runs {bound:.2g} s after the watchdog kicks '
+                         f'stopped (runtime state {runtime}): end the program on the pendant '
+                         'before the stop is reset')
+
+    def _stop_kicking(self) -> None:
+        """Stop the watchdog's kick thread (the next connect starts another)."""
+        self._watchdog_stop.set()
+        thread, self._watchdog = self._watchdog, None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(self.config.io_timeout_s)
 
     def _safety_holds_arm(self) -> bool:
         """

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import threading
 import time
 
 from moransac_core.testing.ur_emulator.model import VacuumModel
@@ -44,6 +45,12 @@ def main(argv: list[str] | None = None) -> int:
                         help='after a safeguard stop: resume at once, or wait for play')
     parser.add_argument('--watchdog-emulator-clock', action='store_true',
                         help='count the RTDE watchdog in emulator seconds, not wall seconds')
+    parser.add_argument('--local-mode', action='store_true',
+                        help='an e-Series in Local mode: the dashboard refuses play, stop '
+                        'and power commands, the script ports run no program')
+    parser.add_argument('--local-mode-after', type=float, default=None, metavar='S',
+                        help='start in Remote Control, switch to Local mode after S seconds '
+                        '(a stand-in for the program the pendant starts in Local mode)')
     parser.add_argument('-v', '--verbose', action='store_true')
     parser.add_argument('--serve-stdio', metavar='CONFIG_JSON', default=None,
                         help=argparse.SUPPRESS)  # EmulatorProcess's child mode
@@ -61,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     config = EmulatorConfig(host=args.host, time_scale=args.time_scale, vacuum=vacuum,
                             safeguard_reset=args.safeguard_reset,
                             watchdog_clock='emulator' if args.watchdog_emulator_clock
-                            else 'wall')
+                            else 'wall', remote_control=not args.local_mode)
     if args.payload is not None:
         config.payload_kg = args.payload
     if args.tcp_offset is not None:
@@ -78,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f'UR emulator on {config.host}: RTDE {config.rtde_port}, dashboard '
           f'{config.dashboard_port}, script {", ".join(map(str, config.script_ports))}; '
           'Ctrl-C to stop')
+    if args.local_mode_after is not None:
+        timer = threading.Timer(args.local_mode_after, emulator.set_remote_control, (False,))
+        timer.daemon = True
+        timer.start()
     try:
         while True:
             time.sleep(1.0)

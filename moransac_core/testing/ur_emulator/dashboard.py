@@ -17,9 +17,17 @@ from moransac_core.testing.ur_emulator.safety import (
     RuntimeState,
 )
 
-__all__ = ['DashboardMixin']
+__all__ = ['LOCAL_MODE_REFUSAL', 'DashboardMixin']
 
 log = logging.getLogger(__name__)
+
+#: The dashboard commands an e-Series in Local mode refuses: those that run, stop or power the
+#: arm or load a program (UR: "Remote Control" is a prerequisite for them).
+_REMOTE_ONLY = ('play', 'stop', 'pause', 'power on', 'power off', 'brake release', 'shutdown',
+                'unlock protective stop', 'restart safety')
+#: The emulator's answer to them in Local mode (its own words: a driver should read anything
+#: but the command's success answer as a refusal).
+LOCAL_MODE_REFUSAL = 'Command is not allowed due to the robot being in local control'
 
 
 class DashboardMixin(EmulatorHost):
@@ -39,10 +47,19 @@ class DashboardMixin(EmulatorHost):
                 if command == 'quit':
                     return
 
+    def set_remote_control(self, on: bool) -> None:
+        """Switch between Remote Control (True) and Local mode, as the pendant's toggle does."""
+        with self.lock:
+            self._remote_control = bool(on)
+        log.warning('UR emulator: %s', 'Remote Control' if on else 'Local mode')
+
     def _dashboard_answer(self, command: str) -> str:
         state = self.state
         with self.lock:
             lowered = command.lower()
+            if not self._remote_control and (lowered in _REMOTE_ONLY
+                                             or lowered.startswith('load ')):
+                return LOCAL_MODE_REFUSAL
             if lowered == 'running':
                 return f'Program running: {str(state.program_running).lower()}'
             if lowered == 'polyscopeversion':
@@ -63,7 +80,7 @@ class DashboardMixin(EmulatorHost):
                 resumed = state.paused and self._resume(self.now())
                 return 'Starting program' if resumed else 'Failed to execute: Play'
             if lowered == 'is in remote control':
-                return 'true'
+                return str(self._remote_control).lower()
             if lowered == 'get serial number':  # ur_rtde asks a PolyScope 5.6 and later
                 return '20205500001'
             if lowered == 'stop':

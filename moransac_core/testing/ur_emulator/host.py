@@ -40,6 +40,7 @@ class EmulatorHost:
     _move_hooks: list[tuple[int, float, Callable[[], None]]]
     _registers_in_use: bool
     _move_count: int
+    _remote_control: bool
     # Set by the mixins (faults.py, cell.py):
     _inputs_frozen: bool
     _internal_busy: bool

@@ -46,7 +46,7 @@ _CALLABLE = frozenset({
     'connections', 'reset', 'fault_on_move', 'set_vacuum', 'now', 'set_pose',
     'set_speed_slider', 'set_registers_in_use', 'set_safeguard_stop', 'safeguard_reset',
     'set_emergency_stop', 'power_on', 'brake_release', 'set_safety_bits', 'stall_after_probe',
-    'freeze_inputs', 'late_tick', 'lose_vacuum',
+    'freeze_inputs', 'late_tick', 'lose_vacuum', 'set_remote_control',
 })
 
 

@@ -46,6 +46,10 @@ class ScriptMixin(EmulatorHost):
     def _run_script(self, script: str) -> None:
         self.scripts.append(script)
         with self.lock:
+            if not self._remote_control:
+                log.warning('UR emulator: Local mode: a program sent over the network is not '
+                            'run: %.60r', script)
+                return
             state = self.state
             # A new program replaces the one running: its move stops.
             state.freeze(self.now())

@@ -91,6 +91,12 @@ class EmulatorConfig:
         seconds after the last kick, the clock the client kicks by, whatever the time scale)
         or ``'emulator'`` (emulator seconds, so at ``time_scale`` k a client must kick k
         times as often).
+    remote_control : an e-Series in Remote Control (True, the default) or in Local mode
+        (False; ``set_remote_control`` switches it, as the pendant's toggle does): in Local
+        mode the dashboard refuses the commands that run, stop or power the arm and the
+        script ports run no program sent over the network, while a program already running
+        (one the pendant started, as with the ExternalControl URCap) runs on. A CB3 has no
+        such mode: leave it True there.
 
     """
 
@@ -114,6 +120,7 @@ class EmulatorConfig:
     contact_stiffness_n_m: float = 2000.0
     protective_stop_force_n: float | None = None
     watchdog_clock: str = 'wall'
+    remote_control: bool = True
 
 
 class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, FaultsMixin):
@@ -163,6 +170,7 @@ class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, Faults
         self._move_hooks: list[tuple[int, float, Callable[[], None]]] = []
         self._registers_in_use = False
         self._move_count = 0
+        self._remote_control = self.config.remote_control
         self._t_wall0 = time.monotonic()
         self._t_offset = 0.0
         #: Steps of the script that wait for the arm to be at rest (a stop, then a move).
@@ -336,6 +344,7 @@ class UrEmulator(RtdeServerMixin, DashboardMixin, ScriptMixin, CellMixin, Faults
         self.resume()
         with self.lock:
             self._registers_in_use = False
+            self._remote_control = self.config.remote_control
             self._move_hooks.clear()
             self.config.vacuum.never, self.config.vacuum.lost_after_s = False, None
             self.state = self._fresh_state()
