@@ -68,6 +68,7 @@
          0.02, 0.02, -0.045,
          0.02, 0.02, -0.025]
       path_clearance_m: 0.01        # no point of the cloud this close to the tool along a pick's moves
+      arm: ur5                      # the arm whose reach every pose is checked against (IK); none: no check
     pick:
       observe_pose: [0.4, 0.0, 0.35, 3.141592653589793, 0.0, 0.0]
       place_pose: [0.3, -0.32, 0.2, 3.141592653589793, 0.0, 0.0]

@@ -588,6 +588,7 @@ def test_reduced_mode_is_no_stop(rig: Rig) -> None:
     ([0.45, 0.0, 0.001, *DOWN], 0.1, 0.5, 'below the lowest allowed height'),
     ([0.45, 0.0, 0.2, *DOWN], 0.3, 0.5, 'speed 0.3 m/s is 0.05 m/s over the cap'),
     ([0.45, 0.0, 0.2, *DOWN], 0.1, 1.5, 'acceleration 1.5'),
+    ([0.65, 0.4, 0.4, *DOWN], 0.1, 0.5, "out of the UR5's reach"),  # the box's far top corner
 ])
 def test_refused_moves_send_nothing(rig: Rig, pose, speed, accel, message: str) -> None:
     robot = _robot()

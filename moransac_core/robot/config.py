@@ -40,6 +40,7 @@ from moransac_core.errors import ConfigError
 from moransac_core.geometry.transforms import translation_quaternion_to_matrix
 from moransac_core.robot.errors import SafetyError
 from moransac_core.robot.interface import CONTACT_MODES
+from moransac_core.robot.kinematics import DH
 from moransac_core.robot.safety import check_motion, check_pose
 
 __all__ = [
@@ -247,6 +248,9 @@ def _box_corners(centre: tuple[float, float, float],
                  for c, h, sign in zip(centre, half, (sx, sy, sz), strict=True))
 
 
+#: The arms :attr:`SafetyConfig.arm` names (their reach is checked), and ``none``.
+ARMS = (*DH, 'none')
+
 DEFAULT_TOOL_BODY_POINTS_M = (
     *_box_corners((0.0, -0.075, -0.10), (0.045, 0.0125, 0.0125)),  # a D435 at the camera
     *_box_corners((0.0, 0.0, -0.035), (0.02, 0.02, 0.01)))  # the cup holder
@@ -280,6 +284,10 @@ class SafetyConfig:
     path_clearance_m : no point of the captured cloud may come closer than this to the
         tool's shapes along a pick's moves (the cup, the body shapes), and points less than
         this above the target's surface are the target's own.
+    arm : the arm's model (``ur5``, ``ur5e``, ``ur3``, ``ur3e``, ``ur10``, ``ur10e``), whose
+        reach every pose is checked against by inverse kinematics with ``robot.tcp_offset``
+        (:mod:`~moransac_core.robot.kinematics`): the box's far corners lie beyond a UR5's
+        reach. ``none`` skips the check (another arm).
 
     """
 
@@ -293,8 +301,11 @@ class SafetyConfig:
     cup_radius_m: float = 0.015
     tool_body_points_m: tuple[float, ...] = DEFAULT_TOOL_BODY_POINTS_M
     path_clearance_m: float = 0.01
+    arm: str = 'ur5'
 
     def __post_init__(self) -> None:
+        if self.arm not in ARMS:
+            fail(self, 'arm', f'one of {", ".join(ARMS)}')
         _vector_field(self, 'workspace_min_m', 3)
         _vector_field(self, 'workspace_max_m', 3)
         if not all(lo < hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m,
@@ -481,8 +492,9 @@ class RobotSetup:
                 fail(self, name, f'a {cls.__name__}')
         pick = self.pick
         try:
-            check_pose(pick.observe_pose, self.safety, 'pick.observe_pose')
-            check_pose(pick.place_pose, self.safety, 'pick.place_pose')
+            tcp = self.driver.tcp_offset
+            check_pose(pick.observe_pose, self.safety, 'pick.observe_pose', tcp)
+            check_pose(pick.place_pose, self.safety, 'pick.place_pose', tcp)
             for name in ('move_speed_m_s', 'approach_speed_m_s', 'lift_speed_m_s'):
                 check_motion(getattr(pick, name), pick.accel_m_s2, self.safety, f'pick.{name}')
         except SafetyError as error:

@@ -194,13 +194,13 @@ def plan_pick(point_cam: object, approach_cam: object, T_base_tcp_capture: objec
     )
     obstacles = (obstacles_above_target(scene, T_base_cam, target, approach, safety)
                  if scene is not None else None)
-    previous = matrix_to_pose(T_base_tcp)
+    previous, tcp = matrix_to_pose(T_base_tcp), setup.driver.tcp_offset
     for waypoint in waypoints:
-        check_pose(waypoint.pose, safety, waypoint.name)
+        check_pose(waypoint.pose, safety, waypoint.name, tcp)
         check_motion(waypoint.speed_m_s, waypoint.accel_m_s2, safety, waypoint.name)
         # Along the move too: the tool turning on the way can tilt further, or bring its
-        # rim or body lower, than at either end.
-        check_path(previous, waypoint.pose, safety, waypoint.name)
+        # rim or body lower, or leave the arm's reach, than at either end.
+        check_path(previous, waypoint.pose, safety, waypoint.name, tcp)
         if obstacles is not None:
             check_clearance(previous, waypoint.pose, obstacles, safety, waypoint.name)
         previous = waypoint.pose
@@ -232,12 +232,13 @@ def plan_place(T_base_tcp_now: object, setup: RobotSetup) -> PickPlan:
     waypoints += [Waypoint('place', place, pick.move_speed_m_s, pick.accel_m_s2),
                   Waypoint('observe', np.array(pick.observe_pose, dtype=float),
                            pick.move_speed_m_s, pick.accel_m_s2)]
-    check_pose(now, safety, 'start')
+    tcp = setup.driver.tcp_offset
+    check_pose(now, safety, 'start', tcp)
     previous = now
     for waypoint in waypoints:
-        check_pose(waypoint.pose, safety, waypoint.name)
+        check_pose(waypoint.pose, safety, waypoint.name, tcp)
         check_motion(waypoint.speed_m_s, waypoint.accel_m_s2, safety, waypoint.name)
-        check_path(previous, waypoint.pose, safety, waypoint.name)
+        check_path(previous, waypoint.pose, safety, waypoint.name, tcp)
         previous = waypoint.pose
     return PickPlan(T_base_tcp @ setup.hand_eye.T_tcp_cam, now[:3].copy(),
                     np.array([0.0, 0.0, -1.0]), tuple(waypoints))
@@ -284,7 +285,8 @@ class PickController:
         pick = self.setup.pick
         check_pose(pick.observe_pose, self.setup.safety, 'observe')
         if not self.dry_run:
-            check_path(self.robot.tcp_pose(), pick.observe_pose, self.setup.safety, 'observe')
+            check_path(self.robot.tcp_pose(), pick.observe_pose, self.setup.safety, 'observe',
+                       self.setup.driver.tcp_offset)
             self.robot.move_linear(pick.observe_pose, pick.move_speed_m_s, pick.accel_m_s2)
         return self.robot.tcp_pose()
 

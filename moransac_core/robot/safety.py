@@ -15,16 +15,17 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from moransac_core.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix
 from moransac_core.robot.errors import SafetyError
+from moransac_core.robot.kinematics import DH, flange_pose, inverse_kinematics
 
 if TYPE_CHECKING:
-    from moransac_core.robot.config import SafetyConfig
+    from moransac_core.robot.config import RobotConfig, SafetyConfig
 
 __all__ = ['PATH_SAMPLES', 'CommandGate', 'check_motion', 'check_path', 'check_pose',
            'check_waypoints', 'interpolate_pose', 'tool_tilt_deg']
@@ -39,7 +40,8 @@ def tool_tilt_deg(pose: object) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, -float(z_axis[2])))))
 
 
-def check_pose(pose: object, safety: SafetyConfig, what: str = 'target') -> np.ndarray:
+def check_pose(pose: object, safety: SafetyConfig, what: str = 'target',
+               tcp_offset: Sequence[float] | None = None) -> np.ndarray:
     """
     Return ``pose`` as a (6,) array, or raise SafetyError if the envelope refuses it.
 
@@ -48,6 +50,8 @@ def check_pose(pose: object, safety: SafetyConfig, what: str = 'target') -> np.n
     pose : (6,) UR pose ``[x, y, z, rx, ry, rz]`` of the TCP in the base frame.
     safety : the envelope.
     what : the pose's name in the message (``'pre_grasp'``, ``'pick.place_pose'``, ...).
+    tcp_offset : (6,) flange to TCP (``robot.tcp_offset``): with it, the pose must also be in
+        the reach of ``safety.arm`` (an inverse kinematics solution); None skips that.
 
     """
     p = np.asarray(pose, dtype=float)
@@ -88,6 +92,8 @@ def check_pose(pose: object, safety: SafetyConfig, what: str = 'target') -> np.n
                               f'camera, cup holder) reaches z = {heights[lowest]:.4f} m, '
                               f'{floor - heights[lowest]:.4f} m below the lowest allowed '
                               f'height {floor:.4f} m')
+    if tcp_offset is not None and safety.arm != 'none':
+        _check_reach(p, safety.arm, tcp_offset, what)
     return p
 
 
@@ -108,19 +114,32 @@ def interpolate_pose(start: np.ndarray, end: np.ndarray, t: float) -> np.ndarray
     return np.concatenate([start[:3] + t * (end[:3] - start[:3]), matrix_to_rotvec(rotation)])
 
 
-def check_path(start: object, end: object, safety: SafetyConfig, what: str = 'move') -> None:
+def _check_reach(pose: np.ndarray, arm: str, tcp_offset: Sequence[float], what: str) -> None:
+    """Raise SafetyError when no joint solution of ``arm`` puts the TCP at ``pose``."""
+    flange = flange_pose(pose, tcp_offset)
+    if not len(inverse_kinematics(flange, DH[arm])):
+        shoulder = np.array([0.0, 0.0, DH[arm].d1])
+        distance = float(np.linalg.norm(flange[:3, 3] - shoulder))
+        raise SafetyError(f"{what}: out of the {arm.upper()}'s reach (no joint solution for "
+                          f'the TCP at {np.round(pose[:3], 4).tolist()} m, the flange '
+                          f'{distance:.3f} m from the shoulder)')
+
+
+def check_path(start: object, end: object, safety: SafetyConfig, what: str = 'move',
+               tcp_offset: Sequence[float] | None = None) -> None:
     """
     Raise SafetyError if a pose along the linear move from ``start`` to ``end`` is refused.
 
-    The box and the height floor are convex for the TCP, but the tilt, the cup's rim and the
-    tool's body are not: a tool that turns while it moves can tilt further mid-way than at
-    either end. So :data:`PATH_SAMPLES` poses along the path are checked as well.
+    The box and the height floor are convex for the TCP, but the tilt, the cup's rim, the
+    tool's body and the arm's reach are not: a tool that turns while it moves can tilt further
+    mid-way than at either end. So :data:`PATH_SAMPLES` poses along the path are checked as
+    well (the reach too, with ``tcp_offset``).
     """
-    a = check_pose(start, safety, f'{what} (start)')
-    b = check_pose(end, safety, what)
+    a = check_pose(start, safety, f'{what} (start)', tcp_offset)
+    b = check_pose(end, safety, what, tcp_offset)
     for t in np.arange(1, PATH_SAMPLES + 1) / (PATH_SAMPLES + 1):
         check_pose(interpolate_pose(a, b, float(t)), safety,
-                   f'{what} ({t:.0%} of the way from the previous pose)')
+                   f'{what} ({t:.0%} of the way from the previous pose)', tcp_offset)
 
 
 def check_motion(speed_m_s: float, accel_m_s2: float, safety: SafetyConfig,
@@ -151,9 +170,10 @@ class CommandGate:
     Every move is checked against ``safety`` first, and in ``dry_run`` every command that
     moves or switches is recorded in ``dry_run_log`` and logged, never sent. A mixin of
     :class:`~moransac_core.robot.ur_rtde_robot.UrRtdeRobot` and
-    :class:`~moransac_core.robot.process_robot.ProcessRobot`, which set the three attributes.
+    :class:`~moransac_core.robot.process_robot.ProcessRobot`, which set the four attributes.
     """
 
+    config: RobotConfig
     safety: SafetyConfig
     dry_run_log: list[tuple[str, tuple[Any, ...]]]
 
@@ -169,7 +189,7 @@ class CommandGate:
     def _gated_move(self, pose: object, speed_m_s: float, accel_m_s2: float,
                     ) -> np.ndarray | None:
         """Return the checked (6,) target (SafetyError when refused), or None in dry run."""
-        target = check_pose(pose, self.safety, 'move_linear')
+        target = check_pose(pose, self.safety, 'move_linear', self.config.tcp_offset)
         check_motion(speed_m_s, accel_m_s2, self.safety, 'move_linear')
         if self.dry_run:
             self._withheld('move_linear', tuple(float(v) for v in target), float(speed_m_s),
