@@ -52,7 +52,9 @@ def _stopl_sent(emulator: EmulatorProcess) -> bool:
     return any(name == 'stopl' for name, _, _ in emulator.get('commands'))
 
 
-@pytest.mark.parametrize('slider', [1.0, 0.25, 0.10])
+# 10 % is the slowest an operator starts at (60 s a pick at real time); 25 % lies between it
+# and full speed, and is run by scripts/ursim_runs_on_emulator.py (docs/URSIM.md, run 5).
+@pytest.mark.parametrize('slider', [1.0, 0.10])
 def test_a_pick_completes_at_every_slider_setting(emulator: EmulatorProcess,
                                                   slider: float) -> None:
     outcome, elapsed, robot = _pick_at(emulator, slider)

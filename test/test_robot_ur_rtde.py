@@ -534,8 +534,8 @@ def test_a_vacuum_contact_stops_the_approach_at_the_seal(rig: Rig) -> None:
     assert robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'vacuum')
     assert rig.names()[-1] == 'stopL' and robot.is_connected
     # Reaching the waypoint without a seal is no contact (the pick then waits for vacuum).
-    rig.input_bits, rig.arrive = 0, True
-    assert not robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.03, 0.5, 'vacuum')
+    rig.input_bits, rig.arrive = 0, True  # (fast: the watcher waits out the move's profile)
+    assert not robot.move_until_contact([0.45, 0.0, 0.04, *DOWN], 0.25, 1.2, 'vacuum')
 
 
 def test_a_seal_before_the_approach_is_refused_before_moving(rig: Rig) -> None:
@@ -571,7 +571,8 @@ def test_a_tool_straight_down_arrives_whichever_sign_its_rotation_vector_reads(
     robot.connect()
     rig.arrive = False
     rig.pose = [0.45, 0.1, 0.2, -np.pi, 0.0, 0.0]  # the target, its rotation read the other way
-    robot.move_linear([0.45, 0.1, 0.2, *DOWN], 0.1, 0.5)
+    # Bounded as a 2 pi turn (the rotation vectors' difference): at the caps, about 6.5 s.
+    robot.move_linear([0.45, 0.1, 0.2, *DOWN], 0.25, 1.2)
     assert 'stopL' not in rig.names()
 
 
