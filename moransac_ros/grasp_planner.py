@@ -353,7 +353,7 @@ class GraspPlannerNode(Node):
             self.get_logger().warning(f'reconnecting after: {self._arm_fault}')
             self._arm_fault = None
             robot.close()
-        if robot.is_motion_ready if motion else robot.is_connected:
+        if (robot.is_motion_ready if motion else robot.is_connected):
             self._connected = True
             return True
         try:

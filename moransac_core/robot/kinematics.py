@@ -15,6 +15,7 @@ offset taken off (:func:`flange_pose`).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,21 +80,32 @@ def inverse_kinematics(T_base_flange: object, arm: ArmDH) -> np.ndarray:
     Each solution is checked by :func:`forward_kinematics`; a pose out of reach has none. At a
     wrist singularity (joint 5 at 0 or pi) joint 6 is set to 0 (any value would do).
     """
-    T = np.asarray(T_base_flange, dtype=float)
+    return np.array(list(_solutions(np.asarray(T_base_flange, dtype=float), arm))).reshape(-1, 6)
+
+
+def _inverse(T: np.ndarray) -> np.ndarray:
+    """Return the inverse of a rigid 4x4 transform."""
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
+    """Yield the checked joint solutions for the flange pose ``T``, one branch at a time."""
     d1, a2, a3, d4, d6 = arm.d1, arm.a2, arm.a3, arm.d4, arm.d6
     p05 = T @ np.array([0.0, 0.0, -d6, 1.0])
     radius = math.hypot(p05[0], p05[1])
     if radius < d4:
-        return np.empty((0, 6))  # inside the cylinder about the base axis the shoulder can't reach
+        return  # inside the cylinder about the base axis the shoulder cannot reach
     psi, phi = math.atan2(p05[1], p05[0]), math.acos(d4 / radius)
-    solutions = []
     for theta1 in (psi + phi + math.pi / 2, psi - phi + math.pi / 2):
         s1, c1 = math.sin(theta1), math.cos(theta1)
         cos5 = (T[0, 3] * s1 - T[1, 3] * c1 - d4) / d6
         if abs(cos5) > 1.0 + 1e-12:
             continue
-        for theta5 in (math.acos(max(-1.0, min(1.0, cos5))),
-                       -math.acos(max(-1.0, min(1.0, cos5)))):
+        angle5 = math.acos(max(-1.0, min(1.0, cos5)))
+        for theta5 in (angle5, -angle5):
             s5 = math.sin(theta5)
             if abs(s5) < 1e-10:
                 theta6 = 0.0
@@ -101,26 +113,23 @@ def inverse_kinematics(T_base_flange: object, arm: ArmDH) -> np.ndarray:
                 theta6 = math.atan2((-T[0, 1] * s1 + T[1, 1] * c1) / s5,
                                     (T[0, 0] * s1 - T[1, 0] * c1) / s5)
             T01 = _link(theta1, d1, 0.0, _ALPHA[0])
-            T45 = _link(theta5, arm.d5, 0.0, _ALPHA[4])
-            T56 = _link(theta6, d6, 0.0, _ALPHA[5])
-            T14 = np.linalg.inv(T01) @ T @ np.linalg.inv(T45 @ T56)
+            T46 = _link(theta5, arm.d5, 0.0, _ALPHA[4]) @ _link(theta6, d6, 0.0, _ALPHA[5])
+            T14 = _inverse(T01) @ T @ _inverse(T46)
             x, y = T14[0, 3], T14[1, 3]  # the wrist's origin in the plane of joints 2 to 4
             cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
             if abs(cos3) > 1.0 + 1e-12:
                 continue
-            for theta3 in (math.acos(max(-1.0, min(1.0, cos3))),
-                           -math.acos(max(-1.0, min(1.0, cos3)))):
+            angle3 = math.acos(max(-1.0, min(1.0, cos3)))
+            for theta3 in (angle3, -angle3):
                 theta2 = math.atan2(-y, -x) - math.asin(
                     max(-1.0, min(1.0, -a3 * math.sin(theta3) / math.hypot(x, y))))
-                T12 = _link(theta2, 0.0, a2, _ALPHA[1])
-                T23 = _link(theta3, 0.0, a3, _ALPHA[2])
-                T34 = np.linalg.inv(T12 @ T23) @ T14
+                T13 = _link(theta2, 0.0, a2, _ALPHA[1]) @ _link(theta3, 0.0, a3, _ALPHA[2])
+                T34 = _inverse(T13) @ T14
                 theta4 = math.atan2(T34[1, 0], T34[0, 0])
                 q = np.array([theta1, theta2, theta3, theta4, theta5, theta6])
                 q = (q + math.pi) % (2.0 * math.pi) - math.pi
                 if np.abs(forward_kinematics(q, arm) - T).max() <= _SOLVED_M:
-                    solutions.append(q)
-    return np.array(solutions).reshape(-1, 6)
+                    yield q
 
 
 def flange_pose(tcp_pose: object, tcp_offset: object) -> np.ndarray:
@@ -130,4 +139,4 @@ def flange_pose(tcp_pose: object, tcp_offset: object) -> np.ndarray:
 
 def reachable(tcp_pose: object, tcp_offset: object, arm: ArmDH) -> bool:
     """Return True when the arm can put its TCP at the (6,) ``tcp_pose`` (one IK solution)."""
-    return len(inverse_kinematics(flange_pose(tcp_pose, tcp_offset), arm)) > 0
+    return next(_solutions(flange_pose(tcp_pose, tcp_offset), arm), None) is not None

@@ -22,7 +22,7 @@ import numpy as np
 
 from moransac_core.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix
 from moransac_core.robot.errors import SafetyError
-from moransac_core.robot.kinematics import DH, flange_pose, inverse_kinematics
+from moransac_core.robot.kinematics import DH, flange_pose, reachable
 
 if TYPE_CHECKING:
     from moransac_core.robot.config import RobotConfig, SafetyConfig
@@ -116,8 +116,8 @@ def interpolate_pose(start: np.ndarray, end: np.ndarray, t: float) -> np.ndarray
 
 def _check_reach(pose: np.ndarray, arm: str, tcp_offset: Sequence[float], what: str) -> None:
     """Raise SafetyError when no joint solution of ``arm`` puts the TCP at ``pose``."""
-    flange = flange_pose(pose, tcp_offset)
-    if not len(inverse_kinematics(flange, DH[arm])):
+    if not reachable(pose, tcp_offset, DH[arm]):
+        flange = flange_pose(pose, tcp_offset)
         shoulder = np.array([0.0, 0.0, DH[arm].d1])
         distance = float(np.linalg.norm(flange[:3, 3] - shoulder))
         raise SafetyError(f"{what}: out of the {arm.upper()}'s reach (no joint solution for "
