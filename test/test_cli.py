@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from helpers import analytic_frame
 
+from moransac_core.evaluation.planes import PLANE_METRICS
 from moransac_core.io.frames import load_frame, save_frame
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,7 +96,9 @@ def test_synth_then_eval_on_the_folder(tmp_path) -> None:
                     '--plot', str(tmp_path / 'sweep.png'))
     assert done.returncode == 1  # the unlabelled frame is reported, the others scored
     assert 'zz_unlabelled' in done.stderr and 'no ground-truth labels' in done.stderr
-    assert done.stdout.count('| ransac |') == 2 and done.stdout.count('| ops |') == 2
+    # Per voxel size, the scene-level table and the plane-level (EVOPS) one.
+    assert done.stdout.count('| ransac |') == 4 and done.stdout.count('| ops |') == 4
+    assert done.stdout.count('Plane level (EVOPS') == 2
     assert (tmp_path / 'sweep.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     data = json.loads(report.read_text())
     assert len(data['frames']) == 2
@@ -103,14 +106,18 @@ def test_synth_then_eval_on_the_folder(tmp_path) -> None:
         for method in ('ransac', 'ops'):
             summary = data['summary'][voxel][method]
             assert 0 <= summary['ri'] <= 1 and 0 <= summary['sc'] <= 1 and summary['voi'] >= 0
+            assert all(0 <= summary[key] <= 1 for key in PLANE_METRICS)
             assert len(data['per_frame'][method][voxel]) == 2
 
 
 def test_eval_synthetic_in_memory(tmp_path) -> None:
-    done = moransac('eval', '--synthetic', '1', '--seed', '9', '--methods', 'ransac',
+    done = moransac('eval', '--synthetic', '2', '--seed', '9', '--methods', 'ransac',
                     '--num-points', '6000', '--quiet')
     assert done.returncode == 0, done.stderr
     assert '| ransac |' in done.stdout and 'VOI' in done.stdout
+    # All frames, then the dense one (index 0 of a series), each scene- and plane-level.
+    assert 'Voxel 5 mm, 2 frames' in done.stdout and 'Voxel 5 mm, 1 dense frames' in done.stdout
+    assert done.stdout.count('| ransac |') == 4
 
 
 def test_eval_include_adds_an_earlier_reports_methods(tmp_path) -> None:

@@ -27,6 +27,7 @@ from moransac_core.evaluation.metrics import (
     variation_of_information,
     voxel_majority_labels,
 )
+from moransac_core.evaluation.planes import plane_scores
 
 # --------------------------------------------------------------------------- naive twins
 
@@ -300,6 +301,11 @@ def test_voxel_majority_rejects_bad_input() -> None:
 # --------------------------------------------------------------------------- evaluate_labels
 
 
+#: What a perfect labeling scores: no information lost, every face found whole.
+PERFECT = {'voi': 0.0, 'ri': 1.0, 'sc': 1.0, 'precision': 1.0, 'recall': 1.0, 'f': 1.0,
+           'pq': 1.0, 'under_seg': 0.0, 'over_seg': 0.0, 'missed': 0.0, 'noise': 0.0}
+
+
 def _plane_image() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 4x4 image of a plane at z = 1 m, 1 cm per pixel, pixel centres at 0.5 cm + k cm."""
     K = np.array([[100.0, 0, -0.5], [0, 100.0, -0.5], [0, 0, 1]])
@@ -321,11 +327,16 @@ def test_evaluate_labels_on_hand_made_voxels() -> None:
                      [5, 5, 5, 5]])
     voxel_pred, voxel_gt = np.array([5, 6, 5, 5]), np.array([1, 2, 0, 3])
     assert evaluate_labels(pred, gt, depth, K, voxel_m=0.02) == pytest.approx(
-        label_scores(voxel_pred, voxel_gt))
+        {**label_scores(voxel_pred, voxel_gt), **plane_scores(voxel_pred, voxel_gt)})
     # Without voxels every pixel counts.
     assert evaluate_labels(pred, gt, depth, K, voxel_m=0.0) == pytest.approx(
-        label_scores(pred.ravel(), gt.ravel()))
-    assert evaluate_labels(gt, gt, depth, K) == {'voi': 0.0, 'ri': 1.0, 'sc': 1.0}
+        {**label_scores(pred.ravel(), gt.ravel()), **plane_scores(pred.ravel(), gt.ravel())})
+    assert evaluate_labels(gt, gt, depth, K) == PERFECT
+    # A prediction's -1 (points left unassigned) is unsegmented for the plane-level metrics:
+    # face 1 and 3 found, face 2 left unassigned and missed.
+    unassigned = np.where(gt == 2, -1, gt)
+    scores = evaluate_labels(unassigned, gt, depth, K, voxel_m=0.0)
+    assert (scores['precision'], scores['recall'], scores['missed']) == (1.0, 2 / 3, 1 / 3)
 
 
 def test_evaluate_labels_object_purity_on_hand_made_voxels() -> None:
@@ -342,7 +353,7 @@ def test_evaluate_labels_object_purity_on_hand_made_voxels() -> None:
     # objects 0, 0, 2 -> 1 of the 4 voxels is off its cluster's majority object.
     scores = evaluate_labels(pred, gt, depth, K, 0.02, objects)
     assert scores['object_purity_err'] == pytest.approx(1 / 4)
-    assert {k: scores[k] for k in ('voi', 'ri', 'sc')} == pytest.approx(
+    assert {k: v for k, v in scores.items() if k != 'object_purity_err'} == pytest.approx(
         evaluate_labels(pred, gt, depth, K, 0.02))
     # Pixels: cluster 5 has 11 pixels, 7 on object 0 and 4 on object 2; 6, 8, 9 are pure.
     assert evaluate_labels(pred, gt, depth, K, 0.0, objects)['object_purity_err'] == (
@@ -367,7 +378,7 @@ def test_invalid_depth_and_ignored_gt_are_excluded() -> None:
     pred[20:, 30:] = 99  # ... and where the ground truth is ignored
     pred[5, 10:] = gt[5, 10:]  # row 5 is valid from column 10 on
     for voxel_m in (0.0, 0.005):
-        assert evaluate_labels(pred, gt, depth, K, voxel_m) == {'voi': 0.0, 'ri': 1.0, 'sc': 1.0}
+        assert evaluate_labels(pred, gt, depth, K, voxel_m) == PERFECT
     # A wrong label on a valid, annotated pixel is seen.
     pred[10, 10] = 50
     assert evaluate_labels(pred, gt, depth, K, 0.0)['ri'] < 1.0

@@ -54,7 +54,7 @@ def _frame_source(args: argparse.Namespace
 
         def synthetic() -> Iterator[tuple[str, Frame | FrameError]]:
             for index in range(args.synthetic):
-                yield f'synthetic seed {args.seed} #{index}', generate_frame(args.seed, index)
+                yield _synthetic_name(args.seed, index), generate_frame(args.seed, index)
 
         return synthetic(), args.synthetic
     from moransac_core.io.datasets import iter_frames
@@ -63,9 +63,24 @@ def _frame_source(args: argparse.Namespace
     return iter(items), len(items)
 
 
+def _dense_frames(args: argparse.Namespace, names: list[str]) -> set[str]:
+    """Return the dense-clutter frames of an in-memory synthetic series (its even indices)."""
+    if args.synthetic is None:
+        return set()
+    dense = {_synthetic_name(args.seed, index) for index in range(0, args.synthetic, 2)}
+    return dense & set(names)
+
+
+def _synthetic_name(seed: int, index: int) -> str:
+    return f'synthetic seed {seed} #{index}'
+
+
 def run(args: argparse.Namespace) -> int:
     """
-    Print a markdown table per voxel size; write JSON with per-frame numbers.
+    Print markdown tables per voxel size; write JSON with per-frame numbers.
+
+    The scene-level and plane-level tables over all frames, then, for an in-memory synthetic
+    series, over its dense-clutter frames (the even indices).
 
     Exit 1 on frame errors.
     """
@@ -99,7 +114,11 @@ def run(args: argparse.Namespace) -> int:
             include_report(report, report_from_json(json.loads(path.read_text())), str(path))
         except (OSError, ValueError) as error:
             raise ConfigError(f'--include {path}: {error}') from error
-    print('\n\n'.join(markdown_table(report, voxel) for voxel in args.voxel))
+    tables = [markdown_table(report, voxel) for voxel in args.voxel]
+    dense = _dense_frames(args, report.frames)
+    if dense and len(dense) < len(report.frames):
+        tables += [markdown_table(report, voxel, dense, 'dense') for voxel in args.voxel]
+    print('\n\n'.join(tables))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report.to_json(), indent=1))

@@ -1,6 +1,9 @@
 """
 Plane-segmentation metrics: variation of information, Rand index and segmentation covering.
 
+(The plane-level metrics of the EVOPS benchmark, precision, recall and F at IoU 0.75 and the
+rest, are in :mod:`~moransac_core.evaluation.planes`; ``evaluate_labels`` returns both.)
+
 The definitions follow PlaneRCNN's evaluation (NVlabs/planercnn, ``evaluate_utils.py``,
 ``evaluateMasksTensor``), one of the two sources the MO-RANSAC paper cites for them (with
 PlanarRecon). There every pixel
@@ -40,6 +43,7 @@ import numpy as np
 from scipy import sparse
 
 from moransac_core.errors import ConfigError
+from moransac_core.evaluation.planes import UNSEGMENTED, plane_scores
 from moransac_core.geometry.cloud import backproject, valid_depth_mask
 
 DEFAULT_VOXEL_M = 0.005
@@ -359,11 +363,15 @@ def evaluate_labels(
     -------
     ``{'voi': bits, 'ri': Rand index, 'sc': symmetric covering}`` over the occupied voxels,
     each voxel carrying the majority prediction and the majority ground-truth label of its
-    points (taken separately). With ``objects_image`` also ``'object_purity_err'``:
-    :func:`object_purity_error` over the same voxels, each with the majority object id of
-    its points (voxels whose majority prediction is 0 or whose majority id is unknown are
-    left out); the votes are separate, so a voxel straddling two objects can pair a cluster
-    with the other object and a perfect labeling score a little above 0 (pixels: exactly 0).
+    points (taken separately), and the plane-level metrics of the EVOPS benchmark on the same
+    voxels (:func:`~moransac_core.evaluation.planes.plane_scores`: ``precision``, ``recall``,
+    ``f`` at IoU 0.75, ``pq``, ``under_seg``, ``over_seg``, ``missed``, ``noise``), with
+    ground-truth 0 (non-planar) and a prediction's 0 and -1 unsegmented. With ``objects_image``
+    also ``'object_purity_err'``: :func:`object_purity_error` over the same voxels, each with
+    the majority object id of its points (voxels whose majority prediction is 0 or whose
+    majority id is unknown are left out); the votes are separate, so a voxel straddling two
+    objects can pair a cluster with the other object and a perfect labeling score a little
+    above 0 (pixels: exactly 0).
     Raises ValueError when no pixel is left to score.
 
     """
@@ -390,10 +398,15 @@ def evaluate_labels(
     xyz = backproject(depth_m, K, pixel_index)
     if objects_image is None:
         voxel_pred, voxel_gt = voxel_majority_labels(xyz, [pred, gt], voxel_m)
-        return label_scores(voxel_pred, voxel_gt)
+        return {**label_scores(voxel_pred, voxel_gt), **_plane_level(voxel_pred, voxel_gt)}
     objects = _as_labels(objects_image.reshape(-1)[pixel_index], 'objects_image')
     voxel_pred, voxel_gt, voxel_objects = voxel_majority_labels(xyz, [pred, gt, objects],
                                                                 voxel_m)
-    scores = label_scores(voxel_pred, voxel_gt)
+    scores = {**label_scores(voxel_pred, voxel_gt), **_plane_level(voxel_pred, voxel_gt)}
     scores['object_purity_err'] = object_purity_error(voxel_pred, voxel_objects)
     return scores
+
+
+def _plane_level(voxel_pred: np.ndarray, voxel_gt: np.ndarray) -> dict[str, float]:
+    """EVOPS's plane-level metrics on the voxels; a prediction's -1 (unassigned) is unsegmented."""
+    return plane_scores(np.where(voxel_pred < 0, UNSEGMENTED, voxel_pred), voxel_gt)

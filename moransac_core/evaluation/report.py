@@ -6,12 +6,13 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from moransac_core.errors import FrameError
 from moransac_core.evaluation.metrics import evaluate_labels
+from moransac_core.evaluation.planes import PLANE_METRICS
 from moransac_core.inference.frame import PipelineConfig, prepare_cloud, segment_frame
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.frames import Frame
@@ -20,6 +21,7 @@ __all__ = [
     'METRICS',
     'OBJECT_METRIC',
     'OBJECT_METRIC_NOTE',
+    'PLANE_METRICS',
     'EvalReport',
     'evaluate_methods',
     'include_report',
@@ -55,18 +57,22 @@ class EvalReport:
     seconds: dict[str, list[float]] = field(default_factory=dict)
     errors: list[str] = field(default_factory=list)
 
-    def summary(self, method: str, voxel_m: float) -> dict[str, float]:
+    def summary(self, method: str, voxel_m: float,
+                frames: set[str] | None = None) -> dict[str, float]:
         """
-        Mean VOI, RI, SC, object purity error and median ms/frame of ``method`` at ``voxel_m``.
+        Mean VOI, RI, SC, plane-level metrics, object purity error, median ms/frame.
 
-        The object purity error is the mean over the frames that have it; NaN when none has.
+        Those of ``method`` at ``voxel_m``, over all frames or the named ``frames``. The
+        object purity error and the plane-level metrics are means over the frames that have
+        them (reports written before they existed have none); NaN when none has.
         """
-        rows = self.scores[method][voxel_m]
+        rows = [row for name, row in zip(self.frames, self.scores[method][voxel_m],
+                                         strict=True) if frames is None or name in frames]
         out = {key: float(np.mean([row[key] for row in rows])) if rows else float('nan')
                for key in METRICS}
-        purity = [float(row[OBJECT_METRIC]) for row in rows
-                  if row.get(OBJECT_METRIC) is not None]
-        out[OBJECT_METRIC] = float(np.mean(purity)) if purity else float('nan')
+        for key in (*PLANE_METRICS, OBJECT_METRIC):
+            values = [float(row[key]) for row in rows if row.get(key) is not None]
+            out[key] = float(np.mean(values)) if values else float('nan')
         times = self.seconds[method]
         out['ms_per_frame'] = float(np.median(times) * 1e3) if times else float('nan')
         return out
@@ -86,10 +92,8 @@ class EvalReport:
 
 
 def _json_summary(summary: dict[str, float]) -> dict[str, float | None]:
-    """``summary`` with a missing object purity error as null (JSON has no NaN)."""
-    if np.isnan(summary[OBJECT_METRIC]):
-        return {**summary, OBJECT_METRIC: None}
-    return cast(dict[str, float | None], summary)
+    """``summary`` with a missing mean (NaN) as null (JSON has no NaN)."""
+    return {key: None if np.isnan(value) else value for key, value in summary.items()}
 
 
 def evaluate_methods(
@@ -184,23 +188,25 @@ def include_report(report: EvalReport, other: EvalReport, source: str) -> None:
         report.seconds[method] = other.seconds[method]
 
 
-def markdown_table(report: EvalReport, voxel_m: float) -> str:
+def markdown_table(report: EvalReport, voxel_m: float, frames: set[str] | None = None,
+                   which: str = '') -> str:
     """
-    Return the summary at ``voxel_m`` as a markdown table (best of each metric in bold).
+    Return the summary at ``voxel_m`` as markdown tables (best of each metric in bold).
 
-    The ``obj purity err`` column is the object purity error (``-`` where no frame has object
-    ids), explained in a line under the table.
+    The scene-level table (VOI, RI, SC, the object purity error, ms/frame; ``obj purity err``
+    explained in a line under it, ``-`` where no frame has object ids), then the plane-level
+    one (EVOPS's definitions at IoU 0.75; left out for reports written before it), over all
+    frames or the named ``frames`` (``which`` says which in the heading, e.g. ``'dense'``).
     """
-    summaries = {m: report.summary(m, voxel_m) for m in report.methods}
-    best = {
-        'voi': min(s['voi'] for s in summaries.values()),
-        'ri': max(s['ri'] for s in summaries.values()),
-        'sc': max(s['sc'] for s in summaries.values()),
-    }
-    purity = [s[OBJECT_METRIC] for s in summaries.values() if not np.isnan(s[OBJECT_METRIC])]
-    best[OBJECT_METRIC] = min(purity) if purity else float('nan')
+    summaries = {m: report.summary(m, voxel_m, frames) for m in report.methods}
+    count = len(report.frames) if frames is None else len(frames & set(report.frames))
+    lower = {'voi', OBJECT_METRIC, 'under_seg', 'over_seg', 'missed', 'noise'}
+    best = {}
+    for key in (*METRICS, OBJECT_METRIC, *PLANE_METRICS):
+        values = [s[key] for s in summaries.values() if not np.isnan(s[key])]
+        best[key] = (min(values) if key in lower else max(values)) if values else float('nan')
     lines = [
-        f'Voxel {voxel_m * 1000:g} mm, {len(report.frames)} frames',
+        f'Voxel {voxel_m * 1000:g} mm, {count}{" " + which if which else ""} frames',
         '',
         '| method | VOI ↓ | RI ↑ | SC ↑ | obj purity err ↓ | ms/frame |',
         '|---|---:|---:|---:|---:|---:|',
@@ -209,6 +215,14 @@ def markdown_table(report: EvalReport, voxel_m: float) -> str:
         cells = [_cell(s[k], best[k]) for k in (*METRICS, OBJECT_METRIC)]
         lines.append(f'| {method} | ' + ' | '.join(cells) + f' | {s["ms_per_frame"]:.0f} |')
     lines += ['', OBJECT_METRIC_NOTE]
+    if any(not np.isnan(s['f']) for s in summaries.values()):
+        lines += ['', 'Plane level (EVOPS: a face found at IoU >= 0.75; means over frames)', '',
+                  '| method | precision ↑ | recall ↑ | F ↑ | PQ ↑ | under-seg ↓ | over-seg ↓ '
+                  '| missed ↓ | noise ↓ |',
+                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+        for method, s in summaries.items():
+            cells = [_cell(s[k], best[k]) for k in PLANE_METRICS]
+            lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
