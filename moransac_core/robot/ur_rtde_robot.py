@@ -1035,6 +1035,8 @@ class UrRtdeRobot(CommandGate, Robot):
         except RobotError as error:
             answer = str(error)
         if answer.lower().startswith('stopped'):
+            log.warning('the dashboard stop ended the program at %s (a safety stop paused it)',
+                        cfg.ip)
             return
         why = f'the dashboard did not end the program ({answer!r})'
         if cfg.watchdog_hz <= 0:
