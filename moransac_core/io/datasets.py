@@ -15,6 +15,9 @@ Layouts recognised by :func:`detect_layout` and read by :func:`iter_frames`:
               file names (and ``pcd/``). Despite its name ``disparity/`` holds depth in uint16
               millimetres; UOAIS (gist-ailab/uoais, ``eval/eval_utils.py``) reads it with the
               same millimetre depth normalisation as OCID's ``depth/``.
+``arc``, ``apc``, ``npy``  the robot-picking frames of ``shared/data`` (ARC 2017 totes, an APC
+              2016 shelf bin, 6dof-graspnet's ``.npy`` boxes): see
+              :mod:`~moransac_core.io.picking_datasets`.
 
 Ground truth. OCID ``label`` PNGs are object instances, 0 = unlabelled, 1 = floor and, in
 ``table`` scenes, 2 = table (UnseenObjectClustering and UOAIS set these to background); OSD
@@ -55,6 +58,11 @@ import numpy as np
 
 from moransac_core.errors import FrameError
 from moransac_core.io.frames import Frame, frame_from_arrays, load_frame
+from moransac_core.io.picking_datasets import (
+    PICKING_LAYOUTS,
+    detect_picking_layout,
+    iter_picking_frames,
+)
 
 __all__ = [
     'DEMO_FRAMES',
@@ -77,7 +85,7 @@ __all__ = [
 
 _LOG = logging.getLogger(__name__)
 
-LAYOUTS = ('npz', 'npz_dir', 'png_pairs', 'ocid', 'osd')
+LAYOUTS = ('npz', 'npz_dir', 'png_pairs', 'ocid', 'osd', *PICKING_LAYOUTS)
 DEMO_FRAMES = Path(__file__).resolve().parents[1] / 'data' / 'lab_tabletop'
 """The bundled lab frames (package data, with their MIT LICENSE; ``data/lab_tabletop`` in the
 checkout links here): the default of ``demo`` and ``bench``, from any working directory."""
@@ -413,11 +421,12 @@ def _ocid_sequences(root: Path) -> list[Path]:
 
 def detect_layout(path: str | Path) -> str:
     """
-    Return the layout of ``path``: one of ``'npz', 'npz_dir', 'png_pairs', 'ocid', 'osd'``.
+    Return the layout of ``path``: one of :data:`LAYOUTS`.
 
-    Checked in this order: a ``.npz`` file; a folder with ``image_color/`` and ``disparity/``
-    (OSD); a folder with ``rgb/`` and ``depth/`` (one OCID sequence); ``*-color.png`` files;
-    ``*.npz`` files; OCID sequences anywhere below. FrameError when the path is missing or
+    Checked in this order: a ``.npz`` (or a 6dof-graspnet ``.npy``) file; a folder with
+    ``image_color/`` and ``disparity/`` (OSD); a folder with ``rgb/`` and ``depth/`` (one OCID
+    sequence); ``*-color.png`` files; ``*.npz`` files; OCID sequences anywhere below; the
+    robot-picking layouts (``apc``, ``arc``, ``npy``). FrameError when the path is missing or
     matches none of these.
     """
     path = Path(path)
@@ -426,6 +435,8 @@ def detect_layout(path: str | Path) -> str:
     if path.is_file():
         if path.suffix == '.npz':
             return 'npz'
+        if path.suffix == '.npy':
+            return 'npy'
         raise FrameError(f'{path}: not a frame file (expected .npz) or a dataset folder')
     if (path / 'image_color').is_dir() and (path / 'disparity').is_dir():
         return 'osd'
@@ -437,10 +448,13 @@ def detect_layout(path: str | Path) -> str:
         return 'npz_dir'
     if _ocid_sequences(path):
         return 'ocid'
+    picking = detect_picking_layout(path)
+    if picking is not None:
+        return picking
     raise FrameError(
         f'{path}: no recognised layout (expected .npz files, *-color.png/*-depth.png pairs '
-        'with camera_params.json, an OCID tree of rgb/ and depth/ folders, or OSD '
-        'image_color/ and disparity/ folders)'
+        'with camera_params.json, an OCID tree of rgb/ and depth/ folders, OSD '
+        'image_color/ and disparity/ folders, or ARC, APC or 6dof-graspnet picking frames)'
     )
 
 
@@ -566,4 +580,6 @@ def iter_frames(
         return _iter_png_pairs(path)
     if layout == 'ocid':
         return _iter_ocid(path, K)
+    if layout in PICKING_LAYOUTS:
+        return iter(iter_picking_frames(path))
     return _iter_osd(path, K)
