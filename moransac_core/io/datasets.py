@@ -581,5 +581,5 @@ def iter_frames(
     if layout == 'ocid':
         return _iter_ocid(path, K)
     if layout in PICKING_LAYOUTS:
-        return iter(iter_picking_frames(path))
+        return iter_picking_frames(path)
     return _iter_osd(path, K)

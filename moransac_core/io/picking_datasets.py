@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import pickle
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -188,13 +188,13 @@ def detect_picking_layout(path: str | Path) -> str | None:
 
 
 def iter_picking_frames(path: str | Path, backgrounds: bool = False,
-                        ) -> list[tuple[str, Frame | FrameError]]:
+                        ) -> Iterator[tuple[str, Frame | FrameError]]:
     """
-    Return ``(name, frame)`` for every frame under ``path``, or ``(name, FrameError)``.
+    Yield ``(name, frame)`` for every frame under ``path``, or ``(name, FrameError)``.
 
     Names are paths relative to ``path`` without the ``.color.png`` or ``.npy`` suffix. A
-    bad item is returned with its error and the rest still load. FrameError when ``path`` is
-    in none of the layouts.
+    bad item is yielded with its error and the rest still load. FrameError at the call when
+    ``path`` is in none of the layouts.
     """
     root = Path(path)
     layout = detect_picking_layout(root)
@@ -210,15 +210,23 @@ def iter_picking_frames(path: str | Path, backgrounds: bool = False,
         loaders = [(f, load_apc_frame) for f in files]
     else:
         loaders = [(f, load_arc_frame) for f in _arc_colours(root, backgrounds)]
-    out: list[tuple[str, Frame | FrameError]] = []
     base = root.parent if root.is_file() else root
-    for file, load in loaders:
-        name = re.sub(r'(\.color\.png|\.npy)$', '', file.relative_to(base).as_posix())
-        try:
-            frame = load(file)
-        except FrameError as exc:
-            out.append((name, exc))
-            continue
-        frame.name = name
-        out.append((name, frame))
-    return out
+
+    def items() -> Iterator[tuple[str, Frame | FrameError]]:
+        for file, load in loaders:
+            name = re.sub(r'(\.color\.png|\.npy)$', '', file.relative_to(base).as_posix())
+            try:
+                frame = load(file)
+            except FrameError as exc:
+                yield name, exc
+                continue
+            except Exception as exc:  # deliberately broad: one bad item never stops a batch
+                error = FrameError(f'{name}: unexpected {type(exc).__name__} while loading '
+                                   f'({exc})')
+                error.__cause__ = exc
+                yield name, error
+                continue
+            frame.name = name
+            yield name, frame
+
+    return items()
