@@ -1,6 +1,7 @@
 """
 The hand-labelled lab faces (data/lab_faces): the committed label PNGs are what
-scripts/label_lab_faces.py makes of faces.json, every face lies inside its polygons, and the
+scripts/label_lab_faces.py makes of faces.json (to a pixel in a thousand), every face lies
+inside its polygons, and the
 per-face score counts a face found whole only when one cluster covers it.
 """
 
@@ -37,7 +38,10 @@ def test_the_committed_labels_are_what_the_script_makes(tmp_path: Path) -> None:
     script = _script()
     for name, frame_faces in faces.items():
         made = read_label_png(tmp_path / f'{name}.png')
-        assert np.array_equal(made, read_label_png(FACES / 'plane_labels' / f'{name}.png')), name
+        committed = read_label_png(FACES / 'plane_labels' / f'{name}.png')
+        # The same up to the pixels a last-bit difference in another CPU's arithmetic can
+        # move across a band's edge.
+        assert np.mean(made == committed) > 0.999, name
         assert set(np.unique(made)) == {-1, *range(1, len(frame_faces) + 1)}
         for k, face in enumerate(frame_faces, start=1):
             inside = script._mask(face['polygons'], made.shape)  # type: ignore[attr-defined]
