@@ -134,7 +134,8 @@ def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
 
 def flange_pose(tcp_pose: object, tcp_offset: object) -> np.ndarray:
     """Return the 4x4 flange pose of the (6,) TCP pose ``tcp_pose``, (6,) ``tcp_offset`` on."""
-    return pose_to_matrix(tcp_pose) @ np.linalg.inv(pose_to_matrix(tcp_offset))
+    flange: np.ndarray = pose_to_matrix(tcp_pose) @ np.linalg.inv(pose_to_matrix(tcp_offset))
+    return flange
 
 
 def reachable(tcp_pose: object, tcp_offset: object, arm: ArmDH) -> bool:
