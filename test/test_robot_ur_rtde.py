@@ -74,6 +74,7 @@ class Rig:
         self.last_kick = 0.0
         self.dashboard: str | Exception = 'Stopped'  # the dashboard's answer to 'stop'
         self.dashboard_calls: list[str] = []
+        self.outputs_on_stop: int | None = None  # an installation that sets outputs at stop
 
     def runtime_state(self) -> int:
         """The runtime state, with the program stopped by a starved watchdog."""
@@ -87,6 +88,8 @@ class Rig:
             raise self.dashboard
         if command == 'stop' and self.dashboard.startswith('Stopped'):
             self.runtime = 1
+            if self.outputs_on_stop is not None:
+                self.output_bits = self.outputs_on_stop
         return self.dashboard
 
     def enter(self, name: str, *args: object) -> None:
@@ -755,6 +758,26 @@ def test_without_the_dashboard_the_starved_watchdog_ends_the_program(
     # The program ends one watchdog period (0.2 s) after the last kick; the stop waits for no
     # more than the bound (two periods and 0.5 s) on top of the move's 0.2 s.
     assert elapsed < 0.2 + watchdog_stop_bound_s(robot.config) + 0.3, elapsed
+
+
+@pytest.mark.parametrize('installation_clears_it', [False, True])
+def test_the_suction_output_is_read_back_after_the_program_stop(
+        rig: Rig, installation_clears_it: bool) -> None:
+    # The hold rule needs the ejector's output kept when the program ends; an installation
+    # can set an output on program stop, which the driver must report.
+    robot = _robot(move_timeout_margin_s=30.0)
+    robot.connect()
+    robot.suction(True)
+    assert rig.output_bits & 1
+    rig.outputs_on_stop = 0 if installation_clears_it else None
+    rig.arrive = False
+    threading.Timer(0.2, lambda: setattr(rig, 'safety_bits', SAFEGUARD)).start()
+    with pytest.raises(SafeguardStopError) as stopped:
+        robot.move_linear([0.45, 0.0, 0.2, *DOWN], 0.1, 0.5)
+    message = str(stopped.value)
+    assert ('the suction output reads OFF after the program stop' in message) == (
+        installation_clears_it), message
+    assert rig.dashboard_calls == ['stop']
 
 
 def test_a_program_nothing_ends_is_said_to_need_the_pendant(rig: Rig) -> None:
