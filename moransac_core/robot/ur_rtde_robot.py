@@ -437,18 +437,29 @@ class UrRtdeRobot(CommandGate, Robot):
     def _open_io(self, control_mod: ModuleType, receive_mod: ModuleType,
                  io_mod: ModuleType) -> None:
         """Construct the receive interface and, unless in dry run, the IO interface."""
+        probe = self._open_receive(receive_mod, dashboard=False)
+        if not self.config.dry_run:
+            self._open_io_interface(io_mod, probe)
+
+    def _open_receive(self, receive_mod: ModuleType, dashboard: bool) -> bool:
+        """
+        Probe the controller (with its dashboard when asked), construct the receive interface.
+
+        Return whether the controller is probed before each constructor (:attr:`preflight`).
+        """
         cfg = self.config
         self._script_stopped = False
         probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
         if probe:
-            probe_controller(cfg.ip, cfg.connect_timeout_s)
+            probe_controller(cfg.ip, cfg.connect_timeout_s, dashboard=dashboard)
         self._receive = self._construct('RTDEReceiveInterface', receive_mod.RTDEReceiveInterface,
                                         cfg.ip, cfg.rtde_frequency_hz)
-        if cfg.dry_run:
-            return
+        return probe
+
+    def _open_io_interface(self, io_mod: ModuleType, probe: bool) -> None:
         if probe:
-            probe_controller(cfg.ip, cfg.connect_timeout_s)
-        self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
+            probe_controller(self.config.ip, self.config.connect_timeout_s)
+        self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, self.config.ip)
 
     def _open(self, control_mod: ModuleType, receive_mod: ModuleType,
               io_mod: ModuleType) -> None:
@@ -456,12 +467,7 @@ class UrRtdeRobot(CommandGate, Robot):
         # A fresh lock for the fresh interfaces: a call abandoned on the old ones (a silent
         # controller) may hold the old lock forever.
         self._control_lock = threading.Lock()
-        self._script_stopped = False
-        probe = self.preflight if self.preflight is not None else _is_compiled(receive_mod)
-        if probe:
-            probe_controller(cfg.ip, cfg.connect_timeout_s, dashboard=not cfg.dry_run)
-        self._receive = self._construct('RTDEReceiveInterface', receive_mod.RTDEReceiveInterface,
-                                        cfg.ip, cfg.rtde_frequency_hz)
+        probe = self._open_receive(receive_mod, dashboard=not cfg.dry_run)
         if cfg.dry_run:
             return
         control = control_mod.RTDEControlInterface
@@ -473,9 +479,7 @@ class UrRtdeRobot(CommandGate, Robot):
         if probe:
             probe_controller(cfg.ip, cfg.connect_timeout_s)
         self._control = self._construct('RTDEControlInterface', control, *args)
-        if probe:
-            probe_controller(cfg.ip, cfg.connect_timeout_s)
-        self._io = self._construct('RTDEIOInterface', io_mod.RTDEIOInterface, cfg.ip)
+        self._open_io_interface(io_mod, probe)
         self._check_cell()
         self._start_watchdog()
 
