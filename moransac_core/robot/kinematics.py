@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from moransac_core.geometry.transforms import pose_to_matrix
+from moransac_core.geometry.transforms import invert_transform, pose_to_matrix
 
 __all__ = ['DH', 'ArmDH', 'flange_pose', 'forward_kinematics', 'inverse_kinematics',
            'reachable']
@@ -83,14 +83,6 @@ def inverse_kinematics(T_base_flange: object, arm: ArmDH) -> np.ndarray:
     return np.array(list(_solutions(np.asarray(T_base_flange, dtype=float), arm))).reshape(-1, 6)
 
 
-def _inverse(T: np.ndarray) -> np.ndarray:
-    """Return the inverse of a rigid 4x4 transform."""
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
     """Yield the checked joint solutions for the flange pose ``T``, one branch at a time."""
     d1, a2, a3, d4, d6 = arm.d1, arm.a2, arm.a3, arm.d4, arm.d6
@@ -114,7 +106,7 @@ def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
                                     (T[0, 0] * s1 - T[1, 0] * c1) / s5)
             T01 = _link(theta1, d1, 0.0, _ALPHA[0])
             T46 = _link(theta5, arm.d5, 0.0, _ALPHA[4]) @ _link(theta6, d6, 0.0, _ALPHA[5])
-            T14 = _inverse(T01) @ T @ _inverse(T46)
+            T14 = invert_transform(T01) @ T @ invert_transform(T46)
             x, y = T14[0, 3], T14[1, 3]  # the wrist's origin in the plane of joints 2 to 4
             cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
             if abs(cos3) > 1.0 + 1e-12:
@@ -124,7 +116,7 @@ def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
                 theta2 = math.atan2(-y, -x) - math.asin(
                     max(-1.0, min(1.0, -a3 * math.sin(theta3) / math.hypot(x, y))))
                 T13 = _link(theta2, 0.0, a2, _ALPHA[1]) @ _link(theta3, 0.0, a3, _ALPHA[2])
-                T34 = _inverse(T13) @ T14
+                T34 = invert_transform(T13) @ T14
                 theta4 = math.atan2(T34[1, 0], T34[0, 0])
                 q = np.array([theta1, theta2, theta3, theta4, theta5, theta6])
                 q = (q + math.pi) % (2.0 * math.pi) - math.pi
@@ -134,7 +126,7 @@ def _solutions(T: np.ndarray, arm: ArmDH) -> Iterator[np.ndarray]:
 
 def flange_pose(tcp_pose: object, tcp_offset: object) -> np.ndarray:
     """Return the 4x4 flange pose of the (6,) TCP pose ``tcp_pose``, (6,) ``tcp_offset`` on."""
-    flange: np.ndarray = pose_to_matrix(tcp_pose) @ np.linalg.inv(pose_to_matrix(tcp_offset))
+    flange: np.ndarray = pose_to_matrix(tcp_pose) @ invert_transform(pose_to_matrix(tcp_offset))
     return flange
 
 
