@@ -83,8 +83,8 @@ def _png(path: Path, what: str) -> np.ndarray:
 
 
 def _frame(rgb: np.ndarray, depth_m: np.ndarray, K: np.ndarray, name: str) -> Frame:
-    depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0).astype(np.float32)
-    return frame_from_arrays({'rgb': rgb, 'depth': depth, 'K': K}, name)
+    """Return the validated frame (non-finite and negative depth read as invalid: 0)."""
+    return frame_from_arrays({'rgb': rgb, 'depth': depth_m, 'K': K}, name)
 
 
 def load_arc_frame(color_path: str | Path) -> Frame:
