@@ -1,7 +1,8 @@
 # Parameters of the segmenter node, keyed `/**` so that a namespaced or renamed node
 # (-r __ns:=/robot1, -r __node:=...) still reads them. Values mirror the defaults the node
 # declares from moransac_core's config dataclasses (PipelineConfig, MergeConfig,
-# MORansacConfig); test_config_mirrors.py holds them equal. Topics are remapped, not set here.
+# PairJoinConfig, MORansacConfig); test_config_mirrors.py holds them equal. Topics are
+# remapped, not set here.
 /**:
   ros__parameters:
     method: mo-ransac
@@ -25,3 +26,7 @@
       max_gap_m: 0.2
       plane_distance_m: 0.008
       min_plane_fraction: 0.8
+    pair_join:
+      join_probability: 0.7
+      part_probability: 0.2
+      max_union_sigmas: 3.0

@@ -45,6 +45,7 @@ from moransac_core.inference.config import RUNTIMES
 from moransac_core.inference.frame import PipelineConfig, segment_frame
 from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.methods import METHODS
+from moransac_core.inference.pair_join import PairJoinConfig
 from moransac_core.inference.precision import PRECISIONS
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.bag import RgbdTopics
@@ -91,6 +92,8 @@ INFO_WAIT_S = 0.5
 """How long a frame paired before any camera_info waits for one before it is skipped."""
 MERGE_FIELDS = ('graph_neighbours', 'max_gap_m', 'plane_distance_m', 'min_plane_fraction')
 """The merge thresholds the node exposes (MergeConfig's others keep their defaults)."""
+PAIR_JOIN_FIELDS = ('join_probability', 'part_probability', 'max_union_sigmas')
+"""The learned merge decision's thresholds the node exposes (the learned methods only)."""
 
 
 def segmenter_specs() -> list[ParamSpec]:
@@ -125,6 +128,7 @@ def segmenter_specs() -> list[ParamSpec]:
                   'latency, memory); 0: none.', 0.0, 3600.0, read_only=True),
         *from_dataclass('pipeline', PipelineConfig),
         *from_dataclass('merge', MergeConfig, read_only=True, fields=MERGE_FIELDS),
+        *from_dataclass('pair_join', PairJoinConfig, read_only=True, fields=PAIR_JOIN_FIELDS),
     ]
 
 
@@ -204,6 +208,8 @@ class SegmenterNode(Node):
                               weights=values['model_path'] or None,
                               precision=values['precision'], runtime=values['runtime'],
                               merge=dataclass_from_params('merge', MergeConfig, values),
+                              pair_join=dataclass_from_params('pair_join', PairJoinConfig,
+                                                              values),
                               device=values['device'])
 
     def _warm_up(self) -> None:

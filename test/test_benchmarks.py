@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 from pathlib import Path
 
@@ -31,6 +33,16 @@ def test_within_10mm_counts_labelled_pixels_near_their_plane() -> None:
     valid = frame.depth_m > 0
     share_3 = np.mean(frame.labels[valid] == 3)
     assert abs(result['within_10mm'] - (1 - share_3)) < 1e-9
+    # At 0.65 m the camera's 3 sigma (3.3 mm) is inside 10 mm: the two bands agree there.
+    assert result['within_noise'] == result['within_10mm']
+    far = frame.depth_m.copy()
+    far[far > 0] += 2.0  # the same scene 2 m farther: 3 sigma(z) = 58-70 mm > 2 cm
+    far_frame = dataclasses.replace(frame, depth_m=far)
+    moved = PLANES.copy()
+    moved[:, 3] += 2.0
+    moved[2, 3] += 0.02
+    further = cluster_quality(far_frame, FrameResult(frame.labels, moved, 0.0))
+    assert further['within_noise'] == 1.0 and abs(further['within_10mm'] - (1 - share_3)) < 1e-9
     unlabelled = frame.labels.copy()
     unlabelled[unlabelled == 1] = 0
     assert cluster_quality(frame, FrameResult(unlabelled, PLANES, 0.0))['coverage'] < 0.7

@@ -12,6 +12,7 @@ from moransac_core.commands.args import (
     add_pipeline_options,
     floats,
     make_method,
+    method_label,
     pipeline_config,
     positive_int,
     split_list,
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     segmenters = {}
     for name in names:
         try:
-            segmenters[name] = make_method(args, name)
+            segmenters[method_label(args, name)] = make_method(args, name)
         except MethodUnavailableError as exc:
             if args.methods:
                 raise

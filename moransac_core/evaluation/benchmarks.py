@@ -156,7 +156,8 @@ def proxy_table(frames: Sequence[Frame], segmenters: dict[str, PlaneSegmenter],
     Label-free quality of each method on real frames (no ground truth), averaged over frames.
 
     Rows per method: ``within_10mm`` (share of labelled pixels within 10 mm of their
-    cluster's plane), ``coverage`` (share of valid pixels labelled), ``planes`` per frame,
+    cluster's plane), ``within_noise`` (within 10 mm or 3 σ(z), whichever is wider),
+    ``coverage`` (share of valid pixels labelled), ``planes`` per frame,
     ``median_rms_mm`` and ``ms`` per frame.
     """
     rows: list[dict[str, float | str]] = []

@@ -14,6 +14,7 @@ from pathlib import Path
 from moransac_core.config_checks import fail, is_int, is_number
 from moransac_core.inference.boundaries import BoundaryConfig
 from moransac_core.inference.merge import MergeConfig
+from moransac_core.inference.pair_join import PairJoinConfig
 from moransac_core.inference.precision import PRECISIONS
 
 __all__ = [
@@ -95,6 +96,9 @@ class MORansacConfig:
     boundary : The boundary tests that may veto a merge: free space on the frame's depth
         between the groups, and (opt-in) a colour difference between small groups
         (:class:`~moransac_core.inference.boundaries.BoundaryConfig`).
+    pair_join : The learned join after the merge
+        (:class:`~moransac_core.inference.pair_join.PairJoinConfig`; by default with the
+        network only).
     min_cluster_points : Merged clusters with fewer points are dropped (label 0).
     reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take
         the cluster of their nearest kept neighbour within ``reassign_radius_m`` whose
@@ -132,6 +136,7 @@ class MORansacConfig:
     ransac_max_points: int = 128
     merge: MergeConfig = field(default_factory=MergeConfig)
     boundary: BoundaryConfig = field(default_factory=BoundaryConfig)
+    pair_join: PairJoinConfig = field(default_factory=PairJoinConfig)
     min_cluster_points: int = 50
     reassign_outliers: bool = True
     reassign_radius_m: float = 0.02
@@ -167,6 +172,8 @@ class MORansacConfig:
             fail(self, 'merge', 'a MergeConfig')
         if not isinstance(self.boundary, BoundaryConfig):
             fail(self, 'boundary', 'a BoundaryConfig')
+        if not isinstance(self.pair_join, PairJoinConfig):
+            fail(self, 'pair_join', 'a PairJoinConfig')
         if not isinstance(self.reassign_outliers, bool):
             fail(self, 'reassign_outliers', 'a bool')
         if self.precision not in PRECISIONS:

@@ -8,6 +8,7 @@ from moransac_core.baselines.registry import BASELINE_METHODS, make_baseline
 from moransac_core.errors import ConfigError
 from moransac_core.inference.config import METHOD_VARIANTS
 from moransac_core.inference.merge import MergeConfig
+from moransac_core.inference.pair_join import PairJoinConfig
 from moransac_core.inference.segmenter import PlaneSegmenter
 
 __all__ = ['DEMO_METHOD_PREFERENCE', 'LEARNED_METHODS', 'METHODS', 'make_segmenter']
@@ -25,7 +26,7 @@ synthetic benchmark in docs/BENCHMARKS.md."""
 def make_segmenter(
     name: str, seed: int = 0, weights: str | Path | None = None,
     precision: str = 'auto', runtime: str = 'auto', *, merge: MergeConfig | None = None,
-    device: str = 'auto',
+    device: str = 'auto', pair_join: PairJoinConfig | None = None,
 ) -> PlaneSegmenter:
     """
     Build the segmenter called ``name`` (one of METHODS) with its default configuration.
@@ -36,7 +37,8 @@ def make_segmenter(
     shipped DPC checkpoint, ``precision`` (:data:`~moransac_core.inference.precision.PRECISIONS`),
     ``runtime`` (:data:`~moransac_core.inference.config.RUNTIMES`) and ``device``
     (:data:`~moransac_core.inference.config.DEVICES`) set their network's, ``merge`` the
-    graph merge's thresholds (None: the defaults); the baselines ignore them.
+    graph merge's thresholds and ``pair_join`` the learned merge decision's (None: the
+    defaults); the baselines ignore them.
     """
     if name in BASELINE_METHODS:
         return make_baseline(name, seed=seed)
@@ -45,6 +47,7 @@ def make_segmenter(
 
         config = MORansacConfig(variant=METHOD_VARIANTS[name], weights_path=weights,
                                 precision=precision, runtime=runtime, device=device,
-                                merge=merge if merge is not None else MergeConfig())
+                                merge=merge if merge is not None else MergeConfig(),
+                                pair_join=pair_join if pair_join is not None else PairJoinConfig())
         return MORansacSegmenter(config, seed=seed)
     raise ConfigError(f'unknown method {name!r}; choose from {", ".join(METHODS)}')

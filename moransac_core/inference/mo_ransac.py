@@ -23,6 +23,10 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     (:mod:`moransac_core.inference.boundaries`, ``MORansacConfig.boundary``: free space along their
     boundary, a step, adjacency for groups that are no support surface, a faint seam with a
     colour edge).
+``join``
+    The learned merge decision (:mod:`moransac_core.inference.pair_join`, ``MORansacConfig
+    .pair_join``; with the network only, by default): a pair classifier over every two groups
+    that touch joins the fragments of one face the rules left apart.
 ``finish``
     Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
 
@@ -44,7 +48,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
@@ -58,6 +62,12 @@ from moransac_core.geometry.ransac import is_valid_plane, ransac_planes_batched
 from moransac_core.inference.boundaries import BoundaryEvidence, DepthSeams, split_at_seams
 from moransac_core.inference.config import MORansacConfig
 from moransac_core.inference.merge import merge_clusters
+from moransac_core.inference.pair_join import (
+    PairFeatures,
+    join_groups,
+    load_pair_model,
+    pair_candidates,
+)
 from moransac_core.inference.precision import (
     PrecisionChoice,
     autocast,
@@ -75,13 +85,14 @@ __all__ = [
     'STAGES',
     'VOTE_NEIGHBOURS',
     'MORansacSegmenter',
+    'MergedGroups',
     'assign_part',
     'finish',
     'fit_cluster_planes',
     'split_parts',
 ]
 
-STAGES = ('split', 'network', 'ransac', 'merge', 'finish')
+STAGES = ('split', 'network', 'ransac', 'merge', 'join', 'finish')
 """Keys of :attr:`MORansacSegmenter.last_stage_seconds`, in running order."""
 
 VOTE_NEIGHBOURS = 3
@@ -407,6 +418,30 @@ def finish(xyz: np.ndarray, groups: np.ndarray, count: int, config: MORansacConf
 
 
 @dataclass(frozen=True)
+class MergedGroups:
+    """
+    The merge's groups of one cloud, before the learned join and the finish.
+
+    Attributes
+    ----------
+    groups : (N,) int64 group of every point in [-1, count) (-1: a RANSAC outlier).
+    count : The number of groups.
+    cluster_group : (K,) the group of every input cluster of the merge.
+    features : The pair features of the merge's input clusters, when the learned parts (or
+        ``merge_groups(record=True)``) asked for them.
+    queries : With ``record=True``, the ``(clusters_a, clusters_b)`` of every merge Algorithm 2
+        and the boundary rules allowed, as the learned part was asked about it.
+
+    """
+
+    groups: np.ndarray
+    count: int
+    cluster_group: np.ndarray
+    features: PairFeatures | None = None
+    queries: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
 class _Clusters:
     """Sub-plane clusters of a cloud: (N,) labels in [0, K) and the (K,) part of each."""
 
@@ -421,8 +456,9 @@ class MORansacSegmenter:
     The DPC checkpoint is loaded once, here; ``segment`` is deterministic for a fixed config
     and seed (every call draws from its own ``numpy.random.default_rng(seed)``, K-means uses
     ``random_state=seed``). Raises :class:`~moransac_core.errors.MethodUnavailableError` with
-    a one-line message when the checkpoint is missing or unreadable, and
-    :class:`~moransac_core.errors.ConfigError` when it does not take the variant's input.
+    a one-line message when the checkpoint (or, with the learned merge decision on, the pair
+    classifier) is missing or unreadable, and :class:`~moransac_core.errors.ConfigError` when
+    it does not take the variant's input.
 
     Attributes
     ----------
@@ -449,6 +485,12 @@ class MORansacSegmenter:
 
         path = self.config.resolved_weights_path()
         self._network = None if path is None else _Network(path, self.config, self.name)
+        join = self.config.pair_join
+        if join.active(self.config.uses_network):  # refuse a missing model now, not per frame
+            try:
+                load_pair_model(join.resolved_model_path())
+            except ConfigError as error:
+                raise MethodUnavailableError(f'{self.name}: {error}') from error
         self.last_stage_seconds: dict[str, float] = {}
 
     @property
@@ -511,13 +553,40 @@ class MORansacSegmenter:
 
     def segment(self, cloud: Cloud) -> Segmentation:
         """Return plane instances of ``cloud`` (labels 0 = unassigned, see the module doc)."""
+        xyz = np.asarray(cloud.xyz, dtype=np.float64)
+        if len(xyz) < 3:
+            self.last_stage_seconds = dict.fromkeys(STAGES, 0.0)
+            return Segmentation(np.zeros(len(xyz), np.int32), np.zeros((0, 4)))
+        merged = self.merge_groups(cloud)
+        stages = self.last_stage_seconds
+        clock = time.perf_counter()
+        groups, count = merged.groups, merged.count
+        join = self.config.pair_join
+        if join.active(self.config.uses_network) and merged.features is not None:
+            candidates = pair_candidates(merged.features, merged.cluster_group, count)
+            model = load_pair_model(join.resolved_model_path())
+            new, _ = join_groups(candidates, model.probability(candidates.features), join,
+                                 self.config.boundary.noise)
+            groups = np.where(groups >= 0, new[np.maximum(groups, 0)], -1)
+            count = int(new.max(initial=-1)) + 1
+        now = time.perf_counter()
+        stages['join'] = now - clock
+        segmentation = finish(xyz, groups, count, self.config)
+        stages['finish'] = time.perf_counter() - now
+        return segmentation
+
+    def merge_groups(self, cloud: Cloud, record: bool = False) -> MergedGroups:
+        """
+        Run every stage up to the merge (split, network, RANSAC, seams, Algorithm 2).
+
+        Sets :attr:`last_stage_seconds` (the later stages 0). With ``record`` the pair
+        features are built whatever the configuration, and every merge the rules allowed is
+        kept in ``queries`` (the training data of the learned part).
+        """
         cfg = self.config
         stages = dict.fromkeys(STAGES, 0.0)
         self.last_stage_seconds = stages
         xyz = np.asarray(cloud.xyz, dtype=np.float64)
-        n = len(xyz)
-        if n < 3:
-            return Segmentation(np.zeros(n, np.int32), np.zeros((0, 4)))
         rng = np.random.default_rng(self.seed)
         clock = time.perf_counter()
 
@@ -549,16 +618,48 @@ class MORansacSegmenter:
                                     depth.K, cfg.boundary, seams)
             members, planes = pieces.labels, pieces.planes
             cluster_part = cluster_part[pieces.parent]
-        veto = None
-        if cfg.boundary.enabled:
-            veto = BoundaryEvidence(
+        learned = cfg.pair_join.active(cfg.uses_network)
+        evidence = None
+        if cfg.boundary.enabled or ((learned or record) and cfg.boundary.free_space):
+            evidence = BoundaryEvidence(
                 xyz, cloud.rgb, cloud.pixel_index, members, planes,
                 None if source is None else source.depth_m,
-                None if source is None else source.K, cfg.boundary, seams).separated
+                None if source is None else source.K, cfg.boundary, seams)
+        index = None
+        if learned or record:
+            focal = float(source.K[0, 0]) if source is not None else 615.0
+            index = PairFeatures(xyz, cloud.rgb, cloud.normals, members, planes, focal,
+                                 float(cloud.image_shape[0] * cloud.image_shape[1]),
+                                 cfg.pair_join, evidence)
+        queries: list[tuple[np.ndarray, np.ndarray]] = []
+        veto = self._veto(evidence, index if learned else None, queries if record else None)
         merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=cluster_part,
                                 veto=veto)
-        groups = merged.relabel(members)
         lap('merge')
-        segmentation = finish(xyz, groups, merged.num_groups, cfg)
-        lap('finish')
-        return segmentation
+        return MergedGroups(merged.relabel(members), merged.num_groups, merged.group, index,
+                            queries)
+
+    def _veto(self, evidence: BoundaryEvidence | None, index: PairFeatures | None,
+              queries: list[tuple[np.ndarray, np.ndarray]] | None
+              ) -> Callable[[np.ndarray, np.ndarray], bool] | None:
+        """Build the merge's veto: the boundary rules, then the learned part (when it parts)."""
+        keep_rules = self.config.boundary.enabled and self.config.pair_join.rules
+        rules = evidence.separated if evidence is not None and keep_rules else None
+        part = self.config.pair_join.part_probability
+        model = (load_pair_model(self.config.pair_join.resolved_model_path())
+                 if index is not None and part > 0 else None)
+        if model is None and queries is None:
+            return rules
+
+        def veto(a: np.ndarray, b: np.ndarray) -> bool:
+            if rules is not None and rules(a, b):
+                return True
+            if queries is not None:
+                queries.append((a.copy(), b.copy()))
+            if model is None:
+                return False
+            x = cast('PairFeatures', index).features(a, b)
+            return bool(model.probability(x[None])[0] < part)
+
+        return veto
+
