@@ -53,9 +53,10 @@ setup(
         (f'share/{PACKAGE}/launch', glob('launch/*.py') + glob('launch/*.rviz')),
         (f'lib/{PACKAGE}', [f'moransac_ros/launchers/{node}' for node in NODES]),
     ],
-    # The shipped DPC weights and the demo's lab frames (PNG pairs, camera_params.json, their
-    # MIT LICENSE), so that `moransac demo` works from any directory and a pip install.
-    package_data={'moransac_core': ['weights/*.pt', 'data/lab_tabletop/*']},
+    # The shipped DPC weights and pair classifier and the demo's lab frames (PNG pairs,
+    # camera_params.json, their MIT LICENSE), so that `moransac demo` works from any
+    # directory and a pip install.
+    package_data={'moransac_core': ['weights/*.pt', 'weights/*.npz', 'data/lab_tabletop/*']},
     zip_safe=False,
     python_requires='>=3.10',
     # A real UR5 (moransac_core.robot.UrRtdeRobot); imported only when one is connected.
