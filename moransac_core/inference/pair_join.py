@@ -107,9 +107,8 @@ class PairJoinConfig:
         this probability of one face.
     part_probability : In the merge, part two groups Algorithm 2 and the boundary rules would
         join when the classifier gives them less than this probability of one face (0: never).
-    max_union_sigmas : A join is allowed while :data:`GUARD_SHARE` of each component's sample
-        points lie within this many σ(z) (the camera's noise at their depth) of the plane of
-        the union.
+    max_union_sigmas : A join is allowed while 90 % of each component's sample points lie
+        within this many σ(z) (the camera's noise at their depth) of the plane of the union.
     adjacency_spacings : Two groups meet where their samples are closer than this many
         sample spacings at that depth.
     rules : Whether the boundary rules veto merges (beside the learned part); False: the
