@@ -565,8 +565,7 @@ class MORansacSegmenter:
         if join.active(self.config.uses_network) and merged.features is not None:
             candidates = pair_candidates(merged.features, merged.cluster_group, count)
             model = load_pair_model(join.resolved_model_path())
-            new, _ = join_groups(candidates, model.probability(candidates.features), join,
-                                 self.config.boundary.noise)
+            new, _ = join_groups(candidates, model.probability(candidates.features), join)
             groups = np.where(groups >= 0, new[np.maximum(groups, 0)], -1)
             count = int(new.max(initial=-1)) + 1
         now = time.perf_counter()
@@ -630,7 +629,7 @@ class MORansacSegmenter:
             focal = float(source.K[0, 0]) if source is not None else 615.0
             index = PairFeatures(xyz, cloud.rgb, cloud.normals, members, planes, focal,
                                  float(cloud.image_shape[0] * cloud.image_shape[1]),
-                                 cfg.pair_join, evidence)
+                                 cfg.pair_join, evidence, cfg.boundary.noise)
         queries: list[tuple[np.ndarray, np.ndarray]] = []
         veto = self._veto(evidence, index if learned else None, queries if record else None)
         merged = merge_clusters(xyz, members, planes, cfg.merge, cluster_part=cluster_part,

@@ -31,10 +31,11 @@ Model
 Joins
     Pairs with probability at least ``join_probability`` are joined in decreasing probability
     (ties by group ids), each join of two components allowed only while their union stays one
-    plane: 90 % of each component's sample points lie within ``max_union_sigmas`` σ(z) of the
-    union's least-squares plane, σ(z) the camera's noise model at each point's depth (not a
-    cluster's measured spread, which a curved surface inflates), so that a chain of joins
-    cannot walk round a cylinder or from a box top onto the table.
+    plane: 90 % of each component's sample points lie within ``max_union_sigmas`` σ of the
+    union's least-squares plane, σ the noise of the sample's own sub-plane cluster (its
+    measured spread, never below the camera's σ(z): a small facet of a curved side spreads
+    little, where a merged group's spread would grow with every join), so that a chain of
+    joins cannot walk round a cylinder or from a box top onto the table.
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ class PairJoinConfig:
     part_probability : In the merge, part two groups Algorithm 2 and the boundary rules would
         join when the classifier gives them less than this probability of one face (0: never).
     max_union_sigmas : A join is allowed while 90 % of each component's sample points lie
-        within this many σ(z) (the camera's noise at their depth) of the plane of the union.
+        within this many σ of the plane of the union, σ the noise of the sample's own input
+        cluster (never below the camera's σ(z)).
     adjacency_spacings : Two groups meet where their samples are closer than this many
         sample spacings at that depth.
     rules : Whether the boundary rules veto merges (beside the learned part); False: the
@@ -469,6 +471,7 @@ class PairCandidates:
     features : (P, len(FEATURES)) float64.
     counts, centroids, covariances : the groups' moments (G,), (G, 3), (G, 3, 3).
     samples : per group, (n, 3) sample points (its input clusters' samples), for the guard.
+    sample_sigma : per group, (n,) the noise σ of each sample's input cluster.
 
     """
 
@@ -478,6 +481,7 @@ class PairCandidates:
     centroids: np.ndarray
     covariances: np.ndarray
     samples: tuple[np.ndarray, ...]
+    sample_sigma: tuple[np.ndarray, ...]
 
 
 def pair_candidates(index: PairFeatures, cluster_group: np.ndarray,
@@ -497,7 +501,8 @@ def pair_candidates(index: PairFeatures, cluster_group: np.ndarray,
         len(pairs), len(FEATURES))
     counts, centroids, covariances = index.group_moments(cluster_group, count)
     samples = tuple(index.xyz[index.samples[group].reshape(-1)] for group in members)
-    return PairCandidates(pairs, features, counts, centroids, covariances, samples)
+    sigma = tuple(np.repeat(index.sigma[group], index.samples.shape[1]) for group in members)
+    return PairCandidates(pairs, features, counts, centroids, covariances, samples, sigma)
 
 
 # --- joining ---------------------------------------------------------------------------------
@@ -517,24 +522,23 @@ def _union(counts: np.ndarray, centroids: np.ndarray, covariances: np.ndarray,
 
 
 def join_groups(candidates: PairCandidates, probability: np.ndarray,
-                config: PairJoinConfig, noise: DepthNoise | None = None) -> tuple[np.ndarray, int]:
+                config: PairJoinConfig) -> tuple[np.ndarray, int]:
     """
     Join candidate pairs of probability >= ``join_probability`` while the union stays a plane.
 
     A join of two components is made only when at least :data:`GUARD_SHARE` of each one's
-    sample points lie within ``max_union_sigmas`` σ(z) (``noise``, the camera's, at each
-    point's depth) of the least-squares plane of their union. Returns ``(new_group (G,),
-    joins)``: the component of every input group, numbered by smallest input group, and the
-    number of joins made.
+    sample points lie within ``max_union_sigmas`` σ of the least-squares plane of their
+    union, σ that of the sample's own input cluster. Returns ``(new_group (G,), joins)``: the
+    component of every input group, numbered by smallest input group, and the number of
+    joins made.
     """
-    noise = noise if noise is not None else DepthNoise()
     count = len(candidates.counts)
     parent = np.arange(count)
     counts = candidates.counts.astype(np.float64).copy()
     centroids = candidates.centroids.copy()
     covariances = candidates.covariances.copy()
     samples = {k: candidates.samples[k] for k in range(count)}
-    band = {k: config.max_union_sigmas * noise.sigma_m(samples[k][:, 2]) for k in range(count)}
+    band = {k: config.max_union_sigmas * candidates.sample_sigma[k] for k in range(count)}
 
     def root(k: int) -> int:
         while parent[k] != k:
