@@ -336,11 +336,16 @@ class PairFeatures:
         if len(inside) >= 2 and count >= 2:
             points = self.xyz[inside]
             k = min(_NEIGHBOURS + 1, len(inside))
-            dist, near = cKDTree(points).query(points, k=k, workers=-1)
+            reach = config.adjacency_spacings * self.spacing_per_m * points[:, 2]
+            # Capped at the widest reach (the search prunes there; the misses come back as
+            # index len(points) at an infinite distance, which no reach keeps).
+            dist, near = cKDTree(points).query(points, k=k, workers=-1,
+                                               distance_upper_bound=float(reach.max()))
             first = np.repeat(np.arange(len(inside)), k)
-            second, dist = near.reshape(-1), dist.reshape(-1)
+            second = np.minimum(near.reshape(-1), len(inside) - 1)
+            dist = dist.reshape(-1)
+            reach = reach[first]
             ca, cb = self.labels[inside[first]], self.labels[inside[second]]
-            reach = config.adjacency_spacings * self.spacing_per_m * points[first, 2]
             keep = (ca < cb) & (dist < reach)
             # Sorted by (own cluster, other cluster): the entries of two clusters are a slice.
             order = np.argsort(ca[keep] * count + cb[keep], kind='stable')
