@@ -183,12 +183,12 @@ def run_series(config: MORansacConfig, seed: int, frames: int, pipeline: Pipelin
     """Segment and score a synthetic series with ``config`` (``model``: the pair model)."""
     import moransac_core.inference.mo_ransac as mo_ransac
 
-    segmenter = MORansacSegmenter(config)
     rows = []
     original = mo_ransac.load_pair_model
     if model is not None:  # a model in memory (the logistic design) instead of a file
         mo_ransac.load_pair_model = lambda path: model
     try:
+        segmenter = MORansacSegmenter(config)
         for index in range(frames):
             frame = generate_frame(seed, index)
             result = segment_frame(frame, segmenter, pipeline)
@@ -288,13 +288,13 @@ def main(argv: list[str] | None = None) -> int:
             print(_row(design, label, 'all', entry[label]['all']))
             print(_row(design, label, 'dense', entry[label]['dense']), flush=True)
         results['designs'][design] = entry
+        if args.json is not None:  # after every design: a later failure keeps the earlier
+            args.json.write_text(json.dumps(results, indent=1) + '\n')
         if design == 'gbm' and args.out is not None:
             assert isinstance(model, PairModel)
             recipe = model.recipe + f'; validation seed {args.val_seed}: join {join}, part {part}'
             dataclasses.replace(model, recipe=recipe).save(args.out)
             print(f'wrote {args.out} (join {join}, part {part})', file=sys.stderr)
-    if args.json is not None:
-        args.json.write_text(json.dumps(results, indent=1) + '\n')
     return 0
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from moransac_core.commands.args import (
     add_pipeline_options,
     make_method,
+    method_label,
     pipeline_config,
     positive_int,
     split_list,
@@ -108,28 +109,29 @@ def run(args: argparse.Namespace) -> int:
         rows = []
         for resolution in args.resolutions:
             shots = benchmarks.resolution_frames(resolution, args.limit or 5)
-            rows += [{'method': name, 'resolution': resolution,
+            rows += [{'method': method_label(args, name), 'resolution': resolution,
                       **benchmarks.stage_times(shots, make(name), config, args.repeats)}
                      for name in args.methods]
     elif args.what == 'stages':
-        rows = [{'method': name, **benchmarks.stage_times(frames, make(name), config,
-                                                         args.repeats)}
+        rows = [{'method': method_label(args, name),
+                 **benchmarks.stage_times(frames, make(name), config, args.repeats)}
                 for name in args.methods]
     elif args.what == 'precision':
         sizes = _sizes(args, ['4096', '11000', '32768'])
-        rows = [{'method': name, **row} for name in args.methods
+        rows = [{'method': method_label(args, name), **row} for name in args.methods
                 for row in benchmarks.precision_times(make(name), sizes, args.repeats)]
     elif args.what == 'merge':
         sizes = _sizes(args, ['8192', '32768', '131072'])
-        rows = [{'method': name, **row} for name in args.methods
+        rows = [{'method': method_label(args, name), **row} for name in args.methods
                 for row in benchmarks.merge_scaling(frames[0], sizes,
                                                     partial(make, name), args.repeats)]
     elif args.what == 'grasp':
-        rows = benchmarks.grasp_times(frames, {name: make(name) for name in args.methods},
-                                      config, args.repeats)
+        rows = benchmarks.grasp_times(
+            frames, {method_label(args, name): make(name) for name in args.methods}, config,
+            args.repeats)
     else:
-        rows = benchmarks.proxy_table(frames, {name: make(name) for name in args.methods},
-                                      config)
+        rows = benchmarks.proxy_table(
+            frames, {method_label(args, name): make(name) for name in args.methods}, config)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({'what': args.what, 'frames': len(frames),

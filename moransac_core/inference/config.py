@@ -96,9 +96,9 @@ class MORansacConfig:
     boundary : The boundary tests that may veto a merge: free space on the frame's depth
         between the groups, and (opt-in) a colour difference between small groups
         (:class:`~moransac_core.inference.boundaries.BoundaryConfig`).
-    pair_join : The learned join after the merge
-        (:class:`~moransac_core.inference.pair_join.PairJoinConfig`; by default with the
-        network only).
+    pair_join : The learned merge decision, which parts groups in the merge and joins touching
+        ones after it (:class:`~moransac_core.inference.pair_join.PairJoinConfig`; by default
+        with the network only).
     min_cluster_points : Merged clusters with fewer points are dropped (label 0).
     reassign_outliers : Points in no kept cluster (RANSAC outliers, dropped clusters) take
         the cluster of their nearest kept neighbour within ``reassign_radius_m`` whose

@@ -22,11 +22,13 @@ Stages, each timed in :attr:`MORansacSegmenter.last_stage_seconds`:
     evidence separates the groups
     (:mod:`moransac_core.inference.boundaries`, ``MORansacConfig.boundary``: free space along their
     boundary, a step, adjacency for groups that are no support surface, a faint seam with a
-    colour edge).
+    colour edge). With the learned merge decision (:mod:`moransac_core.inference.pair_join`,
+    ``MORansacConfig.pair_join``; with the network only, by default) a pair classifier is asked
+    too, and parts the groups it gives less than ``part_probability`` of being one face.
 ``join``
-    The learned merge decision (:mod:`moransac_core.inference.pair_join`, ``MORansacConfig
-    .pair_join``; with the network only, by default): a pair classifier over every two groups
-    that touch joins the fragments of one face the rules left apart.
+    The same classifier over every two groups that touch after the merge joins the fragments
+    of one face the rules left apart (at least ``join_probability``), while their union stays
+    one plane.
 ``finish``
     Small clusters dropped, outliers reassigned, planes refitted, labels numbered.
 
