@@ -27,6 +27,7 @@
       plane_distance_m: 0.008
       min_plane_fraction: 0.8
     pair_join:
+      enabled: auto
       join_probability: 0.7
       part_probability: 0.2
       max_union_sigmas: 3.0

@@ -45,7 +45,7 @@ from moransac_core.inference.config import RUNTIMES
 from moransac_core.inference.frame import PipelineConfig, segment_frame
 from moransac_core.inference.merge import MergeConfig
 from moransac_core.inference.methods import METHODS
-from moransac_core.inference.pair_join import PairJoinConfig
+from moransac_core.inference.pair_join import SWITCH, PairJoinConfig
 from moransac_core.inference.precision import PRECISIONS
 from moransac_core.inference.segmenter import PlaneSegmenter
 from moransac_core.io.bag import RgbdTopics
@@ -128,6 +128,10 @@ def segmenter_specs() -> list[ParamSpec]:
                   'latency, memory); 0: none.', 0.0, 3600.0, read_only=True),
         *from_dataclass('pipeline', PipelineConfig),
         *from_dataclass('merge', MergeConfig, read_only=True, fields=MERGE_FIELDS),
+        ParamSpec('pair_join.enabled', 'auto', 'The learned merge decision of the learned '
+                  'methods: auto, with the network (mo-ransac, mo-ransac-depth); always; never '
+                  '(about 150 ms less a lab frame on two cores).', choices=tuple(SWITCH),
+                  read_only=True),
         *from_dataclass('pair_join', PairJoinConfig, read_only=True, fields=PAIR_JOIN_FIELDS),
     ]
 
@@ -208,8 +212,10 @@ class SegmenterNode(Node):
                               weights=values['model_path'] or None,
                               precision=values['precision'], runtime=values['runtime'],
                               merge=dataclass_from_params('merge', MergeConfig, values),
-                              pair_join=dataclass_from_params('pair_join', PairJoinConfig,
-                                                              values),
+                              pair_join=PairJoinConfig(
+                                  enabled=SWITCH[values['pair_join.enabled']],
+                                  **{name: values[f'pair_join.{name}']
+                                     for name in PAIR_JOIN_FIELDS}),
                               device=values['device'])
 
     def _warm_up(self) -> None:

@@ -123,13 +123,14 @@ def test_eval_synthetic_in_memory(tmp_path) -> None:
 def test_eval_learned_merge_switch_names_what_ran(tmp_path) -> None:
     report = tmp_path / 'eval.json'
     done = moransac('eval', '--synthetic', '1', '--seed', '9', '--methods',
-                    'fps-postprocess,ransac', '--learned-merge', 'on', '--num-points', '4000',
-                    '--quiet', '--json', str(report))
+                    'fps-postprocess,ransac', '--learned-merge', 'always', '--num-points',
+                    '4000', '--quiet', '--json', str(report))
     assert done.returncode == 0, done.stderr
     # The ablation with the learned merge decision is its own row; a baseline is unchanged.
-    assert '| fps-postprocess learned-merge=on |' in done.stdout and '| ransac |' in done.stdout
+    assert '| fps-postprocess learned-merge=always |' in done.stdout
+    assert '| ransac |' in done.stdout
     assert set(json.loads(report.read_text())['per_frame']) == {
-        'fps-postprocess learned-merge=on', 'ransac'}
+        'fps-postprocess learned-merge=always', 'ransac'}
 
 
 def test_eval_include_adds_an_earlier_reports_methods(tmp_path) -> None:

@@ -217,3 +217,17 @@ def test_a_missing_pair_classifier_is_one_clear_error(tmp_path: Path) -> None:
         enabled=True, model_path=tmp_path / 'none.npz'))
     with pytest.raises(MethodUnavailableError, match='fps-postprocess: no pair classifier at'):
         MORansacSegmenter(config)
+
+
+def test_the_compiled_forest_gives_the_numpy_walks_scores(monkeypatch) -> None:
+    from moransac_core.jit import NO_JIT_ENV
+
+    model = load_pair_model(DEFAULT_MODEL)
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(64, len(FEATURES))) * 3
+    x[rng.random(x.shape) < 0.1] = np.nan
+    compiled = model.probability(x)
+    monkeypatch.setenv(NO_JIT_ENV, '1')
+    reference = model.probability(x)
+    # Each sums the same leaves in the same order: the same numbers.
+    assert np.array_equal(compiled, reference)

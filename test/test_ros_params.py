@@ -89,3 +89,25 @@ def test_segmenter_parameters_at_runtime() -> None:
         node.close()
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_segmenter_builds_the_learned_merge_its_parameters_name() -> None:
+    import os
+
+    import rclpy
+
+    from moransac_ros.segmenter import SegmenterNode
+
+    rclpy.init(args=['segmenter', '--ros-args', '-p', 'method:=fps-postprocess', '-p',
+                     'pair_join.enabled:=always', '-p', 'pair_join.part_probability:=0.3',
+                     '-p', 'pipeline.num_points:=4000'],
+               domain_id=10 + (os.getpid() * 11 + 30) % 90)
+    node = SegmenterNode()
+    try:
+        join = node._segmenter.config.pair_join  # type: ignore[attr-defined]
+        assert join.enabled is True and join.part_probability == 0.3
+        assert join.active(uses_network=False)
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()

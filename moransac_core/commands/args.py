@@ -18,9 +18,9 @@ from moransac_core.errors import MethodUnavailableError
 from moransac_core.inference.frame import PipelineConfig
 from moransac_core.inference.segmenter import PlaneSegmenter
 
-__all__ = ['LEARNED_MERGE', 'add_pipeline_options', 'first_available', 'float_triple', 'floats',
-           'make_method', 'method_label', 'non_negative_int', 'pipeline_config',
-           'positive_float', 'positive_int', 'split_list']
+__all__ = ['add_pipeline_options', 'first_available', 'float_triple', 'floats', 'make_method',
+           'method_label', 'non_negative_int', 'pipeline_config', 'positive_float',
+           'positive_int', 'split_list']
 
 
 def split_list(text: str) -> list[str]:
@@ -104,19 +104,17 @@ def add_pipeline_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--normals', choices=NORMAL_METHODS, default=defaults.normals,
                         help='normals from the depth image (image) or from the nearest '
                         'samples (open3d)')
-    parser.add_argument('--learned-merge', choices=LEARNED_MERGE, default='auto',
+    from moransac_core.inference.pair_join import SWITCH
+
+    parser.add_argument('--learned-merge', choices=SWITCH, default='auto',
                         help='the learned merge decision of mo-ransac (pair_join); auto: with '
                         'the network (mo-ransac, mo-ransac-depth), not for fps-postprocess; '
-                        'on / off: for every learned method')
+                        'always / never: for every learned method')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
 
 
-LEARNED_MERGE = {'auto': None, 'on': True, 'off': False}
-"""``--learned-merge`` choices and the ``PairJoinConfig.enabled`` each sets."""
-
-
 def method_label(args: argparse.Namespace, name: str) -> str:
-    """Return the name a method's results go under (``--learned-merge on/off`` marked)."""
+    """Return the name a method's results go under (``--learned-merge always/never`` marked)."""
     from moransac_core.inference.methods import LEARNED_METHODS
 
     choice = getattr(args, 'learned_merge', 'auto')
@@ -142,9 +140,9 @@ def make_method(args: argparse.Namespace, name: str) -> PlaneSegmenter:
     printed once on stderr unless ``--quiet``.
     """
     from moransac_core.inference.methods import make_segmenter
-    from moransac_core.inference.pair_join import PairJoinConfig
+    from moransac_core.inference.pair_join import SWITCH, PairJoinConfig
 
-    enabled = LEARNED_MERGE[getattr(args, 'learned_merge', 'auto')]
+    enabled = SWITCH[getattr(args, 'learned_merge', 'auto')]
     segmenter = make_segmenter(name, seed=args.sample_seed, weights=args.weights,
                                precision=args.precision, runtime=args.runtime,
                                pair_join=PairJoinConfig(enabled=enabled))

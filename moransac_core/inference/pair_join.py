@@ -40,6 +40,7 @@ Joins
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -52,11 +53,13 @@ from moransac_core.config_checks import check_limits, limited
 from moransac_core.errors import ConfigError
 from moransac_core.geometry.noise import DepthNoise
 from moransac_core.geometry.planes import label_moments, planes_from_moments
+from moransac_core.jit import kernel
 
 __all__ = [
     'DEFAULT_MODEL',
     'FEATURES',
     'GUARD_SHARE',
+    'SWITCH',
     'PairCandidates',
     'PairFeatures',
     'PairJoinConfig',
@@ -68,6 +71,10 @@ __all__ = [
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / 'weights' / 'pair_join.npz'
 """The shipped pair classifier."""
+
+SWITCH = {'auto': None, 'always': True, 'never': False}
+"""The names of ``PairJoinConfig.enabled`` for a command line or a ROS parameter (``auto``: with
+the network only; no on/off, which a ROS parameter would read as a bool)."""
 
 FEATURES = (
     'log_points_small', 'log_points_large', 'log_border', 'border_per_sqrt_small',
@@ -229,6 +236,16 @@ class PairModel:
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != len(self.features):
             raise ValueError(f'x must be (P, {len(self.features)}), got {x.shape}')
+        compiled = kernel(_build_forest)
+        if compiled is not None:
+            raw = compiled(np.ascontiguousarray(x), self.feature, self.threshold, self.left,
+                           self.right, self.value, self.leaf, self.missing_left, self.baseline)
+        else:
+            raw = self.raw_reference(x)
+        return cast('np.ndarray', 1.0 / (1.0 + np.exp(-raw)))
+
+    def raw_reference(self, x: np.ndarray) -> np.ndarray:
+        """Return the raw scores (P,) in numpy: trees walked level by level, summed in order."""
         trees = np.arange(len(self.feature))[:, None]
         rows = np.arange(len(x))[None, :]
         node = np.zeros((len(self.feature), len(x)), np.int64)
@@ -239,8 +256,37 @@ class PairModel:
                                sample <= self.threshold[trees, node])
             step = np.where(go_left, self.left[trees, node], self.right[trees, node])
             node = np.where(self.leaf[trees, node], node, step)
-        raw = self.baseline + self.value[trees, node].sum(axis=0)
-        return cast('np.ndarray', 1.0 / (1.0 + np.exp(-raw)))
+        leaves = self.value[trees, node]
+        raw = np.full(len(x), self.baseline)
+        for tree in range(len(leaves)):  # in tree order, as the compiled walk sums
+            raw += leaves[tree]
+        return raw
+
+
+def _build_forest(numba: Any) -> Callable[..., np.ndarray]:
+    """:meth:`PairModel.raw_reference` compiled: each row walks each tree to its leaf."""
+
+    @numba.njit(cache=True)  # type: ignore[untyped-decorator]
+    def forest(x: np.ndarray, feature: np.ndarray, threshold: np.ndarray, left: np.ndarray,
+               right: np.ndarray, value: np.ndarray, leaf: np.ndarray,
+               missing_left: np.ndarray, baseline: float) -> np.ndarray:  # pragma: no cover
+        out = np.full(x.shape[0], baseline)
+        for row in range(x.shape[0]):
+            total = baseline
+            for tree in range(feature.shape[0]):
+                node = 0
+                while not leaf[tree, node]:
+                    sample = x[row, feature[tree, node]]
+                    if np.isnan(sample):
+                        go_left = missing_left[tree, node]
+                    else:
+                        go_left = sample <= threshold[tree, node]
+                    node = left[tree, node] if go_left else right[tree, node]
+                total += value[tree, node]
+            out[row] = total
+        return out
+
+    return cast('Callable[..., np.ndarray]', forest)
 
 
 @lru_cache(maxsize=4)
