@@ -23,7 +23,8 @@ NUMERIC_TESTS ?= test/test_cpu_emulation.py test/test_precision.py test/test_tra
   test/test_model.py test/test_model_ops.py test/test_inference.py test/test_metrics.py \
   test/test_ransac.py test/test_merge.py test/test_baselines.py test/test_determinism.py \
   test/test_grasp_target.py test/test_grasp_seal.py test/test_grasp_bench.py \
-  test/test_grasp_bench_protocol.py test/test_boundaries.py test/test_training_teacher.py
+  test/test_grasp_bench_protocol.py test/test_boundaries.py test/test_training_teacher.py \
+  test/test_pair_join.py
 
 .PHONY: demo test test-avx2 test-busy lint venv install system-deps clean
 

@@ -408,6 +408,9 @@ class PairFeatures:
         self.normal_deg = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
         self.gap = distance / (self.spacing_per_m * np.maximum(self.xyz[own, 2], 1e-6))
         self.delta_e = np.linalg.norm(lab[own] - lab[other], axis=1)
+        # Whether an entry's image line crosses a gap depends on its two input clusters only:
+        # walked once, on first use (-1: not yet).
+        self._crossed = np.full(len(own), -1, np.int8)
 
     def _border(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Return the indices of the border entries between clusters ``a`` and ``b``."""
@@ -491,7 +494,10 @@ class PairFeatures:
         if self.evidence is not None and len(border):
             walked = border[np.linspace(0, len(border) - 1, min(_SEAM_LINES, len(border)))
                             .round().astype(np.int64)]
-            out[15] = float(self.evidence._gaps(self.own[walked], self.other[walked]).mean())
+            new = walked[self._crossed[walked] < 0]
+            if len(new):
+                self._crossed[new] = self.evidence._gaps(self.own[new], self.other[new])
+            out[15] = float(self._crossed[walked].mean())
         out[16] = max(float(mean_a[2]), float(mean_b[2]))
         out[17] = 0.5 * np.log10(max(float(np.trace(cov_a)), 1e-12))
         out[18] = 0.5 * np.log10(max(float(np.trace(cov_b)), 1e-12))
