@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +77,12 @@ def test_a_saved_model_loads_the_same_and_a_wrong_file_is_refused(tmp_path: Path
     np.savez(tmp_path / 'other.npz', something=np.zeros(3))
     with pytest.raises(ConfigError, match='cannot read the pair classifier'):
         PairModel.load(tmp_path / 'other.npz')
+    # A child index outside its tree would send the compiled walk into foreign memory.
+    broken = model.left.copy()
+    broken[~model.leaf] = 10 ** 6
+    dataclasses.replace(model, left=broken).save(tmp_path / 'broken.npz')
+    with pytest.raises(ConfigError, match='a child index lies outside its tree'):
+        PairModel.load(tmp_path / 'broken.npz')
     with pytest.raises(ConfigError, match='no pair classifier at'):
         load_pair_model(tmp_path / 'missing.npz')
 

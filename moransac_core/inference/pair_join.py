@@ -1,15 +1,23 @@
 """
-The learned merge decision: a pair classifier that joins the fragments of one face.
+The learned merge decision: one pair classifier that parts and joins groups of clusters.
 
 Algorithm 2 and the boundary rules leave one face in several groups when any rule parts them
-(a seam split's sliver, a colour edge across a print, a far table piece just outside δ), and
-every hand rule that joins more also joins two objects' faces. This step, after the merge,
-asks a classifier about every two groups that touch and joins those it calls one face.
+(a seam split's sliver, a colour edge across a print, a far piece of a floor just outside δ),
+and every hand rule that joins more also joins two objects' faces. One classifier, asked
+"are these two groups one face?", answers both ways:
+
+Part
+    In the merge, every merge Algorithm 2 and the boundary rules allow is asked about as well
+    (``MORansacSegmenter``'s veto); below ``part_probability`` the two groups stay apart
+    (touching tops of two boxes of one height that no seam shows, a print's edge).
+Join
+    After the merge, every two groups that touch are asked about; at ``join_probability`` or
+    more they are joined (below), the fragments of one face that the rules left apart.
 
 Candidates
-    Two groups are a candidate pair when a point of one lies within the sampling spacing
-    (``adjacency_spacings`` times the image-grid spacing of the samples at that depth) of a
-    point of the other: the groups meet on the image, not just in 3-D. The meeting points are
+    Two groups are a candidate pair when a sample of one has, among its 6 nearest samples, one
+    of the other closer than ``adjacency_spacings`` sample spacings (the spacing of the
+    samples on the image at that depth, in metres): the groups touch. Those point pairs are
     the pair's *border entries*.
 
 Features (:data:`FEATURES`, the smaller group first)
@@ -25,8 +33,9 @@ Features (:data:`FEATURES`, the smaller group first)
 Model
     Gradient-boosted trees (scikit-learn's ``HistGradientBoostingClassifier``), trained on
     exact synthetic face labels by ``scripts/train_pair_join.py`` and shipped as plain arrays
-    (``moransac_core/weights/pair_join.npz``): :class:`PairModel` evaluates them in numpy,
-    the same on every machine and scikit-learn version.
+    (``moransac_core/weights/pair_join.npz``): :class:`PairModel` walks them, compiled or in
+    numpy (the same sums in the same order), the same on every machine and scikit-learn
+    version.
 
 Joins
     Pairs with probability at least ``join_probability`` are joined in decreasing probability
@@ -104,7 +113,7 @@ _COLLINEAR_M2 = 1e-10
 @dataclass(frozen=True)
 class PairJoinConfig:
     """
-    The learned join after the merge (see the module docstring).
+    The learned merge decision: the part in the merge, the join after it (module docstring).
 
     Attributes
     ----------
@@ -229,7 +238,29 @@ class PairModel:
         if model.features != FEATURES:
             raise ConfigError(f'the pair classifier {path} takes features {model.features}, '
                               f'this version computes {FEATURES}')
+        why = model._malformed()
+        if why:
+            raise ConfigError(f'cannot read the pair classifier {path}: {why}')
         return model
+
+    def _malformed(self) -> str:
+        """Why the arrays cannot be walked safely ('' when they can)."""
+        arrays = (self.feature, self.threshold, self.left, self.right, self.value, self.leaf,
+                  self.missing_left)
+        shape = self.feature.shape
+        if len(shape) != 2 or not shape[0] or not shape[1] or any(
+                array.shape != shape for array in arrays):
+            return 'the tree arrays are not all (trees, nodes) of one shape'
+        inner = ~self.leaf
+        nodes = shape[1]
+        if ((self.left[inner] <= 0) | (self.left[inner] >= nodes) | (self.right[inner] <= 0)
+                | (self.right[inner] >= nodes)).any():
+            return 'a child index lies outside its tree'
+        if ((self.feature[inner] < 0) | (self.feature[inner] >= len(FEATURES))).any():
+            return 'a split names a feature that does not exist'
+        if not (np.isfinite(self.value).all() and np.isfinite(self.baseline)):
+            return 'a leaf value is not finite'
+        return ''
 
     def probability(self, x: np.ndarray) -> np.ndarray:
         """Probability (P,) that each row of ``x`` (P, F) is one face."""
