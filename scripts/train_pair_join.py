@@ -3,7 +3,8 @@
 Train the learned merge decision (the pair classifier of ``moransac_core/inference/pair_join``)
 and measure its designs on the evaluation seed.
 
-The recipe, on a CPU in a few minutes:
+The recipe, on two CPU cores (the pairs in 2 minutes, the trees in seconds, the validation
+and the scoring about 8 minutes a design):
 
 1. Frames of synthetic series ``--train-seed`` (never the evaluation seed 1, nor the
    validation seeds 900-909) run through the shipped pipeline up to the merge
