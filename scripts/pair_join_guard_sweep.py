@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from moransac_core.evaluation.metrics import evaluate_labels
-from moransac_core.geometry.noise import DepthNoise
+from moransac_core.evaluation.quality import cluster_quality
 from moransac_core.inference.config import MORansacConfig
 from moransac_core.inference.frame import segment_frame
 from moransac_core.inference.mo_ransac import MORansacSegmenter
@@ -33,19 +33,19 @@ LAB = Path(__file__).resolve().parents[1] / 'moransac_core' / 'data' / 'lab_tabl
 
 
 def lab_planarity(segmenter: MORansacSegmenter) -> dict[str, float]:
-    """Mean over the lab frames of the planarity shares and the coverage."""
+    """Mean over the lab frames of bench lab's planarity shares, the near one and coverage."""
     rows = []
     for _, frame in sorted(iter_frames(LAB)):
         result = segment_frame(frame, segmenter)
+        quality = cluster_quality(frame, result)
+        # Closer than 1.5 m only (the workspace): not one of bench lab's measures.
         _, xyz, labels = result.labelled_points(frame)
-        keep = labels > 0
-        plane = result.planes[labels[keep] - 1]
-        points = np.asarray(xyz[keep], dtype=np.float64)
+        near = (labels > 0) & (xyz[:, 2] < 1.5)
+        plane = result.planes[labels[near] - 1]
+        points = np.asarray(xyz[near], dtype=np.float64)
         residual = np.abs(np.einsum('ni,ni->n', points, plane[:, :3]) + plane[:, 3])
-        near = points[:, 2] < 1.5
-        band = np.maximum(0.01, 3 * DepthNoise().sigma_m(points[:, 2]))
-        rows.append(((residual < 0.01).mean(), (residual[near] < 0.01).mean(),
-                     (residual < band).mean(), keep.mean()))
+        rows.append((quality['within_10mm'], (residual < 0.01).mean(),
+                     quality['within_noise'], quality['coverage']))
     mean = np.mean(rows, axis=0)
     return dict(zip(('within_10mm', 'within_10mm_near', 'within_noise', 'coverage'),
                     map(float, mean), strict=True))

@@ -66,6 +66,7 @@ from moransac_core.inference.config import MORansacConfig
 from moransac_core.inference.merge import merge_clusters
 from moransac_core.inference.pair_join import (
     PairFeatures,
+    PairModel,
     join_groups,
     load_pair_model,
     pair_candidates,
@@ -487,10 +488,13 @@ class MORansacSegmenter:
 
         path = self.config.resolved_weights_path()
         self._network = None if path is None else _Network(path, self.config, self.name)
+        # The pair classifier of the learned merge, loaded once (a missing one is refused
+        # now, not at the first frame); None where the learned merge is off.
+        self._pair_model: PairModel | None = None
         join = self.config.pair_join
-        if join.active(self.config.uses_network):  # refuse a missing model now, not per frame
+        if join.active(self.config.uses_network):
             try:
-                load_pair_model(join.resolved_model_path())
+                self._pair_model = load_pair_model(join.resolved_model_path())
             except ConfigError as error:
                 raise MethodUnavailableError(f'{self.name}: {error}') from error
         self.last_stage_seconds: dict[str, float] = {}
@@ -563,11 +567,11 @@ class MORansacSegmenter:
         stages = self.last_stage_seconds
         clock = time.perf_counter()
         groups, count = merged.groups, merged.count
-        join = self.config.pair_join
-        if join.active(self.config.uses_network) and merged.features is not None:
+        model = self._pair_model
+        if model is not None and merged.features is not None:
             candidates = pair_candidates(merged.features, merged.cluster_group, count)
-            model = load_pair_model(join.resolved_model_path())
-            new, _ = join_groups(candidates, model.probability(candidates.features), join)
+            new, _ = join_groups(candidates, model.probability(candidates.features),
+                                 self.config.pair_join)
             groups = np.where(groups >= 0, new[np.maximum(groups, 0)], -1)
             count = int(new.max(initial=-1)) + 1
         now = time.perf_counter()
@@ -619,7 +623,7 @@ class MORansacSegmenter:
                                     depth.K, cfg.boundary, seams)
             members, planes = pieces.labels, pieces.planes
             cluster_part = cluster_part[pieces.parent]
-        learned = cfg.pair_join.active(cfg.uses_network)
+        learned = self._pair_model is not None
         evidence = None
         if cfg.boundary.enabled or ((learned or record) and cfg.boundary.free_space):
             evidence = BoundaryEvidence(
@@ -647,8 +651,7 @@ class MORansacSegmenter:
         keep_rules = self.config.boundary.enabled and self.config.pair_join.rules
         rules = evidence.separated if evidence is not None and keep_rules else None
         part = self.config.pair_join.part_probability
-        model = (load_pair_model(self.config.pair_join.resolved_model_path())
-                 if index is not None and part > 0 else None)
+        model = self._pair_model if index is not None and part > 0 else None
         if model is None and queries is None:
             return rules
 

@@ -336,6 +336,16 @@ def load_pair_model(path: Path) -> PairModel:
 # --- pair features ---------------------------------------------------------------------------
 
 
+def _pooled(na: float, mean_a: np.ndarray, cov_a: np.ndarray, nb: float, mean_b: np.ndarray,
+            cov_b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Return the count, mean and covariance of the union of two point sets from theirs."""
+    n = na + nb
+    mean = (na * mean_a + nb * mean_b) / max(n, 1.0)
+    da, db = mean_a - mean, mean_b - mean
+    cov = (na * (cov_a + np.outer(da, da)) + nb * (cov_b + np.outer(db, db))) / max(n, 1.0)
+    return n, mean, cov
+
+
 def _fixed_samples(labels: np.ndarray, count: int, size: int) -> np.ndarray:
     """(count, size) point indices of each label, spread evenly over its points (repeats)."""
     inside = np.flatnonzero(labels >= 0)
@@ -348,10 +358,6 @@ def _fixed_samples(labels: np.ndarray, count: int, size: int) -> np.ndarray:
     offset = np.minimum((step[None, :] * sizes[:, None]).astype(np.int64),
                         np.maximum(sizes[:, None] - 1, 0))
     return cast('np.ndarray', order[np.minimum(starts[:, None] + offset, len(order) - 1)])
-
-
-def _median(values: np.ndarray) -> float:
-    return float(np.median(values)) if len(values) else float('nan')
 
 
 class PairFeatures:
@@ -482,10 +488,7 @@ class PairFeatures:
         out = np.full(len(FEATURES), np.nan)
         sigma_a = float(self.sigma[a] @ self.counts[a]) / max(na, 1.0)
         sigma_b = float(self.sigma[b] @ self.counts[b]) / max(nb, 1.0)
-        n = na + nb
-        mean = (na * mean_a + nb * mean_b) / max(n, 1.0)
-        da, db = mean_a - mean, mean_b - mean
-        cov = (na * (cov_a + np.outer(da, da)) + nb * (cov_b + np.outer(db, db))) / max(n, 1.0)
+        _, _, cov = _pooled(na, mean_a, cov_a, nb, mean_b, cov_b)
         # One eigen-decomposition for both groups' planes and their union's fit.
         values, vectors = np.linalg.eigh(np.stack([cov_a, cov_b, cov]))
         rms = np.sqrt(np.maximum(values[:, 0], 0.0))
@@ -596,19 +599,6 @@ def pair_candidates(index: PairFeatures, cluster_group: np.ndarray,
 # --- joining ---------------------------------------------------------------------------------
 
 
-def _union(counts: np.ndarray, centroids: np.ndarray, covariances: np.ndarray,
-           a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Moments of the unions of sets ``a`` and ``b`` (index arrays) from theirs."""
-    na, nb = counts[a].astype(np.float64), counts[b].astype(np.float64)
-    n = na + nb
-    mean = (na[:, None] * centroids[a] + nb[:, None] * centroids[b]) / n[:, None]
-    da, db = centroids[a] - mean, centroids[b] - mean
-    cov = (na[:, None, None] * (covariances[a] + da[:, :, None] * da[:, None, :])
-           + nb[:, None, None] * (covariances[b] + db[:, :, None] * db[:, None, :])) \
-        / n[:, None, None]
-    return n, mean, cov
-
-
 def join_groups(candidates: PairCandidates, probability: np.ndarray,
                 config: PairJoinConfig) -> tuple[np.ndarray, int]:
     """
@@ -646,13 +636,14 @@ def join_groups(candidates: PairCandidates, probability: np.ndarray,
         ra, rb = root(int(a)), root(int(b))
         if ra == rb:
             continue
-        n, mean, cov = _union(counts, centroids, covariances, np.array([ra]), np.array([rb]))
-        plane = planes_from_moments(mean, cov, n)[0]
+        n, mean, cov = _pooled(counts[ra], centroids[ra], covariances[ra], counts[rb],
+                               centroids[rb], covariances[rb])
+        plane = planes_from_moments(mean, cov, np.array([n]))[0]
         if not (np.isfinite(plane[3]) and on_plane(ra, plane) and on_plane(rb, plane)):
             continue
         keep, gone = min(ra, rb), max(ra, rb)
         parent[gone] = keep
-        counts[keep], centroids[keep], covariances[keep] = n[0], mean[0], cov[0]
+        counts[keep], centroids[keep], covariances[keep] = n, mean, cov
         samples[keep] = np.concatenate([samples[keep], samples.pop(gone)])
         band[keep] = np.concatenate([band[keep], band.pop(gone)])
         joins += 1
